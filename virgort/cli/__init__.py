@@ -1,0 +1,1 @@
+"""The `virgort` command line."""

@@ -1,0 +1,64 @@
+"""`virgort` — one command, subcommands sharing config and logging options.
+
+Each subcommand lives in its own module under `virgort.cli` with a `register(sub,
+parents)` function that adds its parser and sets `func(args) -> int`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from virgort import __version__
+from virgort.cli.common import EXIT_USAGE, common_parser, setup_logging
+from virgort.errors import VirgortError
+
+# Modules that register subcommands, in help order.
+SUBCOMMAND_MODULES = [
+    "virgort.cli.config_cmd",
+    "virgort.cli.design",
+    "virgort.cli.scenario",
+    "virgort.cli.net",
+    "virgort.cli.bridge",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="virgort",
+        description="Runtime for VIRGO miniature spherical robots: magnetic obstacle "
+        "detection and stop-turn-go avoidance.",
+    )
+    parser.add_argument("--version", action="version", version=f"virgort {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    parents = [common_parser()]
+    for name in SUBCOMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:  # not written yet in this tree
+                continue
+            raise
+        module.register(sub, parents)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help(sys.stderr)
+        return EXIT_USAGE
+    setup_logging(getattr(args, "log_level", "warning"))
+    try:
+        return int(args.func(args) or 0)
+    except VirgortError as exc:
+        sys.stderr.write(f"virgort: error: {exc}\n")
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,438 @@
+"""The configuration: one pydantic model per component, loaded from TOML.
+
+Defaults are the paper's hardware (Table 2) and `docs/design-decisions.md`.
+`config/virgo.toml` is generated from these models (`virgort config show --toml`), so
+every key there is documented here once. Keys carry their unit in the name; values are
+SI inside the program except where the name says otherwise (`_deg`, `_ut`, `_cm`).
+
+Load order: built-in defaults < `--config FILE` < each `--set section.key=value`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from virgort.errors import ConfigError
+
+
+class Section(BaseModel):
+    """Base of every config section: unknown keys are errors, values are immutable."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class RobotConfig(Section):
+    """The VIRGO robot's mechanics (paper Table 2)."""
+
+    shell_radius_m: float = Field(0.03, gt=0, description="Shell radius, m.")
+    wheel_diameter_m: float = Field(0.010, gt=0, description="Drive wheel diameter, m.")
+    track_m: float = Field(0.030, gt=0, description="Distance between the two wheels, m.")
+    motor_max_rpm: float = Field(
+        119.0, gt=0, description="Wheel speed limit after the 112:1 gearbox, rev/min."
+    )
+
+    @property
+    def max_wheel_speed_mps(self) -> float:
+        """Wheel surface speed at the motor's limit, m/s (≈ 0.062)."""
+        return self.motor_max_rpm / 60.0 * math.pi * self.wheel_diameter_m
+
+    @property
+    def diameter_m(self) -> float:
+        return 2.0 * self.shell_radius_m
+
+
+class MagnetsConfig(Section):
+    """The sensor assembly: two identical square magnets, N faces inward, sensor midway."""
+
+    magnet: str = Field(
+        "d", description="Catalogue name of the magnet (`virgort design catalog`)."
+    )
+    separation_m: float = Field(
+        0.04, gt=0, description="Gap W between the two inner pole faces, m."
+    )
+    br_T: float = Field(
+        1.32, gt=0, description="Remanence, T (1.32 reproduces the paper's Table 1)."
+    )
+    misalignment_deg: float = Field(
+        0.0, ge=0, le=20, description="Tilt of the top magnet's axis (imperfection), deg."
+    )
+    sensor_offset_m: tuple[float, float, float] = Field(
+        (0.0, 0.0, 0.0), description="Magnetometer position error from the midpoint, m."
+    )
+
+
+class DetectorConfig(Section):
+    """Obstacle detection from the calibrated field (sample − moving reference)."""
+
+    window_samples: int = Field(
+        40, ge=2, le=10000, description="Moving-window length for the reference field."
+    )
+    lag_samples: int = Field(
+        16, ge=0, le=10000, description="Newest samples kept out of the reference window."
+    )
+    smooth_samples: int = Field(
+        4, ge=1, le=100, description="Samples averaged before thresholding (noise)."
+    )
+    threshold_ut: float = Field(
+        25.0, gt=0, description="|ΔB| above which a sample counts as an obstacle, µT."
+    )
+    release_ut: float = Field(
+        15.0, gt=0, description="|ΔB| below which the flag clears (hysteresis), µT."
+    )
+    min_run: int = Field(
+        3, ge=1, le=1000, description="Consecutive samples over threshold to raise the flag."
+    )
+    frontal_sector_deg: float = Field(
+        60.0, gt=0, le=180, description="Half-angle of the sector ahead that is gated in, deg."
+    )
+    fit_k_ut_cm3: float = Field(
+        5200.0, gt=0, description="Distance law |ΔB| = k·D^-n: k in µT·cm^n (paper eq. 6)."
+    )
+    fit_n: float = Field(3.0, gt=0, description="Distance law exponent n (paper eq. 6).")
+    compensate_yaw: bool = Field(
+        True, description="Remove the Earth field's rotation in the body frame using IMU yaw."
+    )
+
+    @model_validator(mode="after")
+    def _hysteresis(self) -> DetectorConfig:
+        if self.release_ut >= self.threshold_ut:
+            raise ValueError("release_ut must be below threshold_ut")
+        return self
+
+
+class RatesConfig(Section):
+    """Loop rates of the four tasks."""
+
+    sensing_hz: float = Field(80.0, gt=0, le=1000, description="Sensing + detection, Hz.")
+    commander_hz: float = Field(10.0, gt=0, le=1000, description="Waypoint commander, Hz.")
+    controller_hz: float = Field(50.0, gt=0, le=1000, description="Trajectory controller, Hz.")
+    drivetrain_hz: float = Field(100.0, gt=0, le=1000, description="Drivetrain, Hz.")
+
+
+class ControllerConfig(Section):
+    """Pure pursuit with the regulation that fits a ball (after Nav2 RPP)."""
+
+    cruise_speed_mps: float = Field(0.05, gt=0, description="Forward speed while tracking, m/s.")
+    lookahead_min_m: float = Field(
+        0.12, gt=0, description="L1, minimum look-ahead (2 × robot diameter), m."
+    )
+    lookahead_max_m: float = Field(0.30, gt=0, description="L2, maximum look-ahead, m.")
+    waypoint_zone_m: float = Field(
+        0.02, gt=0, description="Radius around a waypoint inside which it counts as reached, m."
+    )
+    min_turn_radius_m: float = Field(
+        0.10, ge=0, description="Curvature regulation: slow down on arcs tighter than this, m."
+    )
+    min_speed_mps: float = Field(
+        0.01, ge=0, description="Floor of the regulated forward speed, m/s."
+    )
+    approach_dist_m: float = Field(
+        0.08, ge=0, description="Slow down over this distance before the final waypoint, m."
+    )
+    rotate_in_place_deg: float = Field(
+        90.0, gt=0, le=180, description="Turn on the spot when the goal is further off, deg."
+    )
+    turn_wheel_speed_mps: float = Field(
+        0.02, gt=0, description="Wheel speed when turning on the spot, m/s."
+    )
+
+    @model_validator(mode="after")
+    def _lookahead(self) -> ControllerConfig:
+        if self.lookahead_max_m < self.lookahead_min_m:
+            raise ValueError("lookahead_max_m must not be below lookahead_min_m")
+        return self
+
+
+class AvoidanceConfig(Section):
+    """The interruptive stop-turn-go protocol."""
+
+    enabled: bool = Field(True, description="React to detections at all.")
+    stability_speed_mps: float = Field(
+        0.04, gt=0,
+        description="Above this speed an abrupt stop tumbles the ball: brake first, m/s.",
+    )
+    brake_decel_mps2: float = Field(
+        0.15, gt=0, description="Deceleration used when braking from above the threshold, m/s²."
+    )
+    stopped_speed_mps: float = Field(
+        0.002, gt=0, description="Speed under which the robot counts as stopped, m/s."
+    )
+    settle_s: float = Field(0.1, ge=0, description="Time to stand still before turning, s.")
+    turn_deg: float = Field(90.0, gt=0, le=180, description="On-the-spot turn angle, deg.")
+    turn_tolerance_deg: float = Field(3.0, gt=0, description="Turn counts as done within, deg.")
+    detour_m: float = Field(
+        0.12, gt=0, description="Distance to the intermediate waypoint (L1 in eq. 5), m."
+    )
+    detour_timeout_s: float = Field(
+        15.0, gt=0, description="Give up the intermediate waypoint after this long, s."
+    )
+
+
+class DrivetrainConfig(Section):
+    """Wheel command shaping before the motors."""
+
+    accel_mps2: float = Field(0.2, gt=0, description="Acceleration limit per wheel, m/s².")
+    max_decel_mps2: float = Field(
+        2.0, gt=0, description="Deceleration of an abrupt stop (motor limit), m/s²."
+    )
+
+
+class SafetyConfig(Section):
+    """Maximum ages of inputs; an older input leads to a controlled stop."""
+
+    sensor_max_age_s: float = Field(0.1, gt=0, description="Magnetometer sample, s.")
+    pose_max_age_s: float = Field(0.15, gt=0, description="Pose, s.")
+    wheels_max_age_s: float = Field(0.1, gt=0, description="Controller's wheel target, s.")
+    target_max_age_s: float = Field(1.0, gt=0, description="Commander's target, s.")
+    startup_grace_s: float = Field(
+        2.0, ge=0, description="Time allowed for first inputs after start, s."
+    )
+
+
+class SimConfig(Section):
+    """The simulated plant."""
+
+    physics_hz: float = Field(200.0, gt=0, le=5000, description="Integration rate, Hz.")
+    mag_hz: float = Field(80.0, gt=0, le=1000, description="Magnetometer output data rate, Hz.")
+    pose_hz: float = Field(100.0, gt=0, le=1000, description="Pose (motion capture) rate, Hz.")
+    mag_noise_ut: float = Field(3.0, ge=0, description="Magnetometer noise, 1σ per axis, µT.")
+    pose_noise_m: float = Field(0.0005, ge=0, description="Pose position noise, 1σ, m.")
+    yaw_noise_deg: float = Field(0.2, ge=0, description="IMU yaw noise, 1σ, deg.")
+    earth_field_ut: tuple[float, float, float] = Field(
+        (30.0, 0.0, -40.0), description="Earth field in the world frame (x, y, z), µT."
+    )
+    motor_accel_mps2: float = Field(
+        2.0, gt=0, description="Fastest change of wheel speed the motors manage, m/s²."
+    )
+    tumble_speed_mps: float = Field(
+        0.045, gt=0, description="The ball's true stability speed (tumble needs more), m/s."
+    )
+    tumble_decel_mps2: float = Field(
+        0.5, gt=0, description="Deceleration above the stability speed that tumbles it, m/s²."
+    )
+    watchdog_s: float = Field(
+        0.2, gt=0, description="Stop the wheels when no drive command came for this long, s."
+    )
+    seed: int = Field(1, description="Random seed for noise.")
+
+
+class ZenohConfig(Section):
+    """How to reach the Zenoh network. Defaults keep every packet on loopback."""
+
+    mode: Literal["peer", "client", "router"] = Field("peer", description="Zenoh session mode.")
+    connect: tuple[str, ...] = Field(
+        ("tcp/127.0.0.1:7447",), description="Endpoints to connect to."
+    )
+    listen: tuple[str, ...] = Field(
+        ("tcp/127.0.0.1:0",), description="Endpoints to listen on (127.0.0.1 only by default)."
+    )
+    multicast_scouting: bool = Field(
+        False, description="Zenoh multicast scouting (off: it would leave the loopback)."
+    )
+    lease_ms: int = Field(
+        1000, ge=100, description="Link lease: a frozen peer is seen after about this, ms."
+    )
+    config_file: str | None = Field(None, description="A Zenoh JSON5 config loaded first.")
+
+
+class CommandsConfig(Section):
+    """Remote commands."""
+
+    rate_limit_hz: float = Field(50.0, gt=0, description="Sustained command rate allowed, Hz.")
+    burst: int = Field(20, ge=1, description="Commands allowed in a burst.")
+    max_waypoints: int = Field(1000, ge=1, description="Longest waypoint list accepted.")
+    bounds_m: float = Field(
+        100.0, gt=0, description="Waypoints must satisfy |x|, |y| ≤ this, m."
+    )
+    status_hz: float = Field(5.0, gt=0, description="Status publication rate, Hz.")
+
+
+class SerialConfig(Section):
+    """The serial link to the robot's microcontroller."""
+
+    port: str | None = Field(None, description="Serial device, e.g. /dev/ttyACM0.")
+    baud: int = Field(115200, gt=0, description="Baud rate.")
+    watchdog_s: float = Field(0.2, gt=0, description="Firmware stops the wheels after, s.")
+    heartbeat_hz: float = Field(20.0, gt=0, description="Bridge heartbeat rate, Hz.")
+    reconnect_s: float = Field(0.5, gt=0, description="Wait between reconnect attempts, s.")
+
+
+class VirgoConfig(Section):
+    """The whole configuration."""
+
+    robot_id: str = Field("r1", pattern=r"^[A-Za-z0-9_-]{1,32}$", description="Robot name.")
+    robot: RobotConfig = RobotConfig()
+    magnets: MagnetsConfig = MagnetsConfig()
+    detector: DetectorConfig = DetectorConfig()
+    rates: RatesConfig = RatesConfig()
+    controller: ControllerConfig = ControllerConfig()
+    avoidance: AvoidanceConfig = AvoidanceConfig()
+    drivetrain: DrivetrainConfig = DrivetrainConfig()
+    safety: SafetyConfig = SafetyConfig()
+    sim: SimConfig = SimConfig()
+    zenoh: ZenohConfig = ZenohConfig()
+    commands: CommandsConfig = CommandsConfig()
+    serial: SerialConfig = SerialConfig()
+
+
+# ---------------------------------------------------------------------------
+# Loading
+
+
+def _describe(err: ValidationError, source: str) -> ConfigError:
+    first = err.errors()[0]
+    field = ".".join(str(p) for p in first["loc"]) or None
+    more = len(err.errors()) - 1
+    msg = first["msg"] + (f" (and {more} more)" if more else "")
+    if "input" in first and first["type"] != "missing":
+        msg += f"; got {first['input']!r}"
+    return ConfigError(msg, source=source, field=field)
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file, turning every failure into a ConfigError naming the file."""
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError as exc:
+        raise ConfigError("file not found", source=str(p)) from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"not valid TOML: {exc}", source=str(p)) from exc
+    except OSError as exc:
+        raise ConfigError(f"cannot read: {exc}", source=str(p)) from exc
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """`section.key=value` → (["section", "key"], value). The value is read as TOML
+    (so `true`, `1.5`, `[1, 2]`, `"text"`), falling back to a bare string."""
+    if "=" not in text:
+        raise ConfigError("expected section.key=value", source=f"--set {text}")
+    key, raw = text.split("=", 1)
+    path = [k.strip() for k in key.strip().split(".")]
+    if not all(path):
+        raise ConfigError("empty key", source=f"--set {text}")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return path, value
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...]) -> None:
+    for text in overrides:
+        path, value = parse_override(text)
+        node = data
+        for k in path[:-1]:
+            child = node.setdefault(k, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"{k} is not a section", source=f"--set {text}")
+            node = child
+        node[path[-1]] = value
+
+
+def merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in top.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def build_config(data: dict[str, Any], *, source: str = "config") -> VirgoConfig:
+    try:
+        return VirgoConfig.model_validate(data)
+    except ValidationError as exc:
+        raise _describe(exc, source) from exc
+
+
+def load_config(
+    path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()
+) -> VirgoConfig:
+    """Defaults, then the file (if any), then the overrides; validated once at the end."""
+    data: dict[str, Any] = read_toml(path) if path else {}
+    source = str(path) if path else "defaults"
+    try:
+        build_config(data, source=source)
+    except ConfigError:
+        raise
+    if overrides:
+        apply_overrides(data, overrides)
+        source += " + --set " + " ".join(overrides)
+    return build_config(data, source=source)
+
+
+def with_overrides(cfg: VirgoConfig, overrides: dict[str, Any] | list[str]) -> VirgoConfig:
+    """A copy of `cfg` with overrides (a nested dict or a list of `section.key=value`)."""
+    data = cfg.model_dump(mode="json")
+    if isinstance(overrides, dict):
+        data = merge(data, overrides)
+        source = "overrides"
+    else:
+        apply_overrides(data, overrides)
+        source = "--set " + " ".join(overrides)
+    return build_config(data, source=source)
+
+
+# ---------------------------------------------------------------------------
+# Writing: the documented TOML that `config/virgo.toml` is generated from
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} as TOML")
+
+
+def to_toml(cfg: VirgoConfig, *, comments: bool = True) -> str:
+    """The effective config as TOML, every key preceded by its documentation."""
+    lines: list[str] = []
+    if comments:
+        lines += [
+            "# virgort configuration. Generated by `virgort config show --toml`;",
+            "# every key is documented in virgort/config.py. Units are in the key names.",
+            "",
+        ]
+    data = cfg.model_dump(mode="json")
+    fields = type(cfg).model_fields
+    for name, value in data.items():
+        if isinstance(value, dict):
+            continue
+        if value is None:
+            continue
+        if comments and fields[name].description:
+            lines.append(f"# {fields[name].description}")
+        lines.append(f"{name} = {_toml_value(value)}")
+    for name, value in data.items():
+        if not isinstance(value, dict):
+            continue
+        section = getattr(cfg, name)
+        lines.append("")
+        if comments and type(section).__doc__:
+            lines.append(f"# {type(section).__doc__.strip().splitlines()[0]}")
+        lines.append(f"[{name}]")
+        sub = type(section).model_fields
+        for key, v in value.items():
+            if v is None:
+                if comments:
+                    lines.append(f"# {sub[key].description}")
+                    lines.append(f"# {key} = (unset)")
+                continue
+            if comments and sub[key].description:
+                lines.append(f"# {sub[key].description}")
+            lines.append(f"{key} = {_toml_value(v)}")
+    return "\n".join(lines) + "\n"

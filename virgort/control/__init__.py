@@ -1,0 +1,1 @@
+"""Control laws: pure functions and small state machines, no clock, no I/O."""

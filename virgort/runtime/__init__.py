@@ -1,0 +1,1 @@
+"""The asyncio runtime: clocks, typed channels, the four tasks and their supervisor."""

@@ -1,0 +1,130 @@
+"""Injected time: the real monotonic clock, and a virtual clock for fast, deterministic runs.
+
+Tasks only ever call `clock.now()` and `await clock.sleep_until(t)`. On the virtual
+clock the event loop itself runs on virtual time: when every task is waiting, the loop
+jumps straight to the next deadline instead of sleeping, so a 60 s scenario finishes
+as fast as the CPU allows and always in the same order.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import selectors
+import time
+from collections.abc import Coroutine
+from typing import Any, Protocol, TypeVar
+
+T = TypeVar("T")
+
+
+class Clock(Protocol):
+    """What a task may know of time."""
+
+    def now(self) -> float:
+        """Seconds on a monotonic scale (origin arbitrary)."""
+        ...
+
+    async def sleep_until(self, deadline: float) -> None:
+        """Return at or after `deadline` (on this clock)."""
+        ...
+
+    async def sleep(self, seconds: float) -> None: ...
+
+
+class MonotonicClock:
+    """Real time: `time.monotonic()`, which stays fine-grained under uvloop too."""
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    async def sleep_until(self, deadline: float) -> None:
+        delay = deadline - time.monotonic()
+        # asyncio.sleep(0) still yields, so a late task never starves the others.
+        await asyncio.sleep(delay if delay > 0 else 0)
+
+    async def sleep(self, seconds: float) -> None:
+        await asyncio.sleep(max(0.0, seconds))
+
+
+class LoopClock:
+    """Time of the running event loop; on a `VirtualTimeLoop` this is virtual time."""
+
+    def now(self) -> float:
+        return asyncio.get_running_loop().time()
+
+    async def sleep_until(self, deadline: float) -> None:
+        delay = deadline - self.now()
+        await asyncio.sleep(delay if delay > 0 else 0)
+
+    async def sleep(self, seconds: float) -> None:
+        await asyncio.sleep(max(0.0, seconds))
+
+
+class _VirtualSelector(selectors.BaseSelector):
+    """A selector whose waits cost no wall time: a timeout advances the virtual clock.
+
+    Real file descriptors (the loop's self-pipe for `call_soon_threadsafe`) are still
+    polled without blocking, so threads can wake the loop.
+    """
+
+    def __init__(self, loop: VirtualTimeLoop):
+        self._real = selectors.DefaultSelector()
+        self._loop = loop
+
+    def register(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
+        return self._real.register(fileobj, events, data)
+
+    def unregister(self, fileobj: Any) -> selectors.SelectorKey:
+        return self._real.unregister(fileobj)
+
+    def modify(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
+        return self._real.modify(fileobj, events, data)
+
+    def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
+        ready = self._real.select(0)
+        if ready:
+            return ready
+        if timeout is None:
+            # Nothing scheduled in virtual time: only another thread can wake us.
+            return self._real.select(None)
+        if timeout > 0:
+            self._loop._virtual_now += timeout
+        return []
+
+    def close(self) -> None:
+        self._real.close()
+
+    def get_map(self) -> Any:
+        return self._real.get_map()
+
+
+class VirtualTimeLoop(asyncio.SelectorEventLoop):
+    """An event loop whose `time()` is virtual and jumps to the next timer when idle."""
+
+    def __init__(self, start: float = 0.0):
+        self._virtual_now = float(start)
+        super().__init__(selector=_VirtualSelector(self))
+        self._clock_resolution = 1e-9
+
+    def time(self) -> float:
+        return self._virtual_now
+
+
+def run_virtual(main: Coroutine[Any, Any, T], *, start: float = 0.0) -> T:
+    """Run `main` to completion on a fresh `VirtualTimeLoop` (like `asyncio.run`)."""
+    with asyncio.Runner(loop_factory=lambda: VirtualTimeLoop(start)) as runner:
+        return runner.run(main)
+
+
+def run_real(main: Coroutine[Any, Any, T], *, use_uvloop: bool = True) -> T:
+    """Run `main` on the real clock, with uvloop when it is installed and wanted."""
+    factory = None
+    if use_uvloop:
+        try:
+            import uvloop
+
+            factory = uvloop.new_event_loop
+        except ImportError:  # uvloop is optional: the default loop is only less punctual
+            factory = None
+    with asyncio.Runner(loop_factory=factory) as runner:
+        return runner.run(main)

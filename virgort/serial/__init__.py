@@ -1,0 +1,1 @@
+"""The serial link to the robot's microcontroller: frames, codec, bridge."""

@@ -1,0 +1,1 @@
+"""The simulated plant: ball kinematics, tumble model, magnetometer, obstacles."""

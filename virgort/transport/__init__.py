@@ -1,0 +1,1 @@
+"""Zenoh transport: key layout, payload codecs, sessions, plant adapter, commands."""
