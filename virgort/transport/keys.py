@@ -1,0 +1,116 @@
+"""The Zenoh key layout: the one place that spells `virgo/<robot>/...`.
+
+Every publisher, subscriber, queryable and liveliness token in virgort takes its key
+from here, so the sim, the serial bridge, the runtime and the operator client agree.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+ROOT = "virgo"
+
+# Robot ids are path segments: no '/', no Zenoh wildcards ('*', '$', '?', '#').
+ROBOT_ID_RE = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
+VERB_RE = re.compile(r"^[a-z][a-z0-9_-]{0,31}$")
+
+# Relative keys under virgo/<robot>/ (docs/zenoh.md lists each payload).
+SENSOR_MAG = "sensor/mag"
+STATE_POSE = "state/pose"
+PLANT_STATUS = "plant/status"
+DRIVE_WHEELS = "drive/wheels"
+RUNTIME_STATUS = "runtime/status"
+RUNTIME_EVENTS = "runtime/events"
+CMD_PREFIX = "cmd"
+ALIVE_RUNTIME = "alive/runtime"
+ALIVE_PLANT = "alive/plant"
+
+VERBS = ("goto", "waypoints", "stop", "resume", "estop", "reset", "status", "config")
+
+
+def check_robot_id(robot_id: str) -> str:
+    """Return `robot_id` if it is a valid single key segment, else raise ValueError."""
+    if not isinstance(robot_id, str) or not ROBOT_ID_RE.match(robot_id):
+        raise ValueError(f"invalid robot id {robot_id!r}: use 1-32 of [A-Za-z0-9_-]")
+    return robot_id
+
+
+@dataclass(frozen=True, slots=True)
+class RobotKeys:
+    """All the keys of one robot."""
+
+    robot_id: str
+
+    def __post_init__(self) -> None:
+        check_robot_id(self.robot_id)
+
+    @property
+    def base(self) -> str:
+        return f"{ROOT}/{self.robot_id}"
+
+    def _k(self, rel: str) -> str:
+        return f"{self.base}/{rel}"
+
+    @property
+    def mag(self) -> str:
+        return self._k(SENSOR_MAG)
+
+    @property
+    def pose(self) -> str:
+        return self._k(STATE_POSE)
+
+    @property
+    def plant_status(self) -> str:
+        return self._k(PLANT_STATUS)
+
+    @property
+    def wheels(self) -> str:
+        return self._k(DRIVE_WHEELS)
+
+    @property
+    def runtime_status(self) -> str:
+        return self._k(RUNTIME_STATUS)
+
+    @property
+    def events(self) -> str:
+        return self._k(RUNTIME_EVENTS)
+
+    @property
+    def alive_runtime(self) -> str:
+        return self._k(ALIVE_RUNTIME)
+
+    @property
+    def alive_plant(self) -> str:
+        return self._k(ALIVE_PLANT)
+
+    def cmd(self, verb: str) -> str:
+        """Key of one command verb (any well-formed verb: unknown ones get a typed reply)."""
+        if not VERB_RE.match(verb):
+            raise ValueError(f"invalid command verb {verb!r}")
+        return self._k(f"{CMD_PREFIX}/{verb}")
+
+    @property
+    def cmd_all(self) -> str:
+        """Wildcard the command server declares its queryable on."""
+        return self._k(f"{CMD_PREFIX}/*")
+
+    @property
+    def all(self) -> str:
+        return self._k("**")
+
+
+def verb_of(key: str) -> str | None:
+    """The verb of a `virgo/<robot>/cmd/<verb>` key, or None if it is not a command key."""
+    parts = str(key).split("/")
+    if len(parts) == 4 and parts[0] == ROOT and parts[2] == CMD_PREFIX:
+        return parts[3]
+    return None
+
+
+def robot_of(key: str) -> str | None:
+    """The robot id of any `virgo/<robot>/...` key, or None."""
+    parts = str(key).split("/")
+    if len(parts) >= 3 and parts[0] == ROOT and ROBOT_ID_RE.match(parts[1]):
+        return parts[1]
+    return None
