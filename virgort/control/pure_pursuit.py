@@ -1,0 +1,174 @@
+"""Pure pursuit toward one waypoint (paper §2.3, Fig. 7) with Nav2-style regulation.
+
+The trajectory controller task calls `pursue` every cycle with the latest pose; the
+curvature is recomputed from scratch each time, so drift never accumulates. Pure: plain
+numbers in, a frozen `PursuitOutput` out; no clock, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from virgort.config import ControllerConfig, DrivetrainConfig, RobotConfig
+from virgort.control.kinematics import forward, saturate, wrap_angle
+from virgort.errors import ConfigError
+from virgort.messages import Pose
+
+
+@dataclass(frozen=True, slots=True)
+class PursuitParams:
+    """Everything the law needs, SI. Validated on construction (ConfigError on nonsense)."""
+
+    lookahead_min: float = 0.12  # L1, m
+    lookahead_max: float = 0.30  # L2, m
+    waypoint_zone: float = 0.02  # m
+    cruise_speed: float = 0.05  # m/s
+    max_wheel_speed: float = 0.0623  # m/s
+    track: float = 0.030  # m
+    min_turn_radius: float = 0.10  # m; 0 disables curvature regulation
+    min_speed: float = 0.01  # m/s
+    approach_dist: float = 0.08  # m; 0 disables the final approach ramp
+    rotate_in_place: float = math.pi / 2  # rad
+    turn_wheel_speed: float = 0.02  # m/s
+    shell_ratio: float = 1.0  # ball speed / wheel surface speed
+
+    def __post_init__(self) -> None:
+        positive = (
+            "lookahead_min",
+            "lookahead_max",
+            "waypoint_zone",
+            "cruise_speed",
+            "max_wheel_speed",
+            "track",
+            "rotate_in_place",
+            "turn_wheel_speed",
+            "shell_ratio",
+        )
+        for name in positive:
+            if not getattr(self, name) > 0.0:
+                raise ConfigError("must be > 0", source="pursuit", field=name)
+        for name in ("min_turn_radius", "min_speed", "approach_dist"):
+            if not getattr(self, name) >= 0.0:
+                raise ConfigError("must be ≥ 0", source="pursuit", field=name)
+        if self.lookahead_max < self.lookahead_min:
+            raise ConfigError("L2 below L1", source="pursuit", field="lookahead_max")
+        if self.min_speed > self.cruise_speed:
+            raise ConfigError("above cruise_speed", source="pursuit", field="min_speed")
+        if self.rotate_in_place > math.pi:
+            raise ConfigError("must be ≤ π", source="pursuit", field="rotate_in_place")
+
+    @classmethod
+    def from_config(
+        cls, ctl: ControllerConfig, robot: RobotConfig, drive: DrivetrainConfig | None = None
+    ) -> PursuitParams:
+        return cls(
+            lookahead_min=ctl.lookahead_min_m,
+            lookahead_max=ctl.lookahead_max_m,
+            waypoint_zone=ctl.waypoint_zone_m,
+            cruise_speed=ctl.cruise_speed_mps,
+            max_wheel_speed=robot.max_wheel_speed_mps,
+            track=robot.track_m,
+            min_turn_radius=ctl.min_turn_radius_m,
+            min_speed=ctl.min_speed_mps,
+            approach_dist=ctl.approach_dist_m,
+            rotate_in_place=math.radians(ctl.rotate_in_place_deg),
+            turn_wheel_speed=min(ctl.turn_wheel_speed_mps, robot.max_wheel_speed_mps),
+            shell_ratio=drive.shell_speed_ratio if drive is not None else 1.0,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class PursuitOutput:
+    """Wheel surface speeds (m/s) and what they mean. `curvature` is the law's κ (1/m)
+    even while rotating on the spot, so a log shows why the robot chose to rotate."""
+
+    left: float
+    right: float
+    v: float
+    omega: float
+    curvature: float
+    reached: bool
+    rotating: bool
+
+
+def lookahead(distance: float, l1: float, l2: float) -> float:
+    """The paper's look-ahead: the distance to the target, clamped to [L1, L2]."""
+    return min(max(distance, l1), l2)
+
+
+def bearing(x: float, y: float, yaw: float, tx: float, ty: float) -> float:
+    """Angle θ of the target seen from the robot, relative to its heading (CCW +), rad."""
+    return wrap_angle(math.atan2(ty - y, tx - x) - yaw)
+
+
+def curvature(theta: float, look: float) -> float:
+    """κ = 2·sin θ / L (1/m): the circle through the robot, tangent to its heading, that
+    passes through the point at distance L and bearing θ. Positive curves left."""
+    return 2.0 * math.sin(theta) / look
+
+
+def regulated_speed(
+    kappa: float,
+    cruise: float,
+    min_turn_radius: float,
+    min_speed: float,
+    remaining: float = math.inf,
+    approach_dist: float = 0.0,
+) -> float:
+    """Forward speed (m/s): cruise, scaled down on arcs tighter than `min_turn_radius`
+    (by radius / min radius) and over the last `approach_dist` before a final waypoint
+    (by remaining / approach_dist), never below `min_speed` (so it still arrives)."""
+    v = cruise
+    radius = 1.0 / abs(kappa) if kappa != 0.0 else math.inf
+    if radius < min_turn_radius:
+        v *= radius / min_turn_radius
+    if approach_dist > 0.0 and remaining < approach_dist:
+        v *= remaining / approach_dist
+    return max(v, min_speed)
+
+
+def wheel_speeds(v: float, kappa: float, track: float, max_wheel: float) -> tuple[float, float]:
+    """Wheel surface speeds (left, right) for forward speed v on curvature κ, scaled
+    together if one wheel would exceed `max_wheel` (the curvature is kept)."""
+    half = 0.5 * track * kappa
+    return saturate(v * (1.0 - half), v * (1.0 + half), max_wheel)
+
+
+def spin(direction: float, speed: float, track: float) -> tuple[float, float, float]:
+    """Wheel speeds (left, right) and yaw rate for a turn on the spot; direction > 0 is
+    counter-clockwise."""
+    s = math.copysign(speed, direction)
+    return -s, s, 2.0 * s / track
+
+
+def pursue(
+    pose: Pose, target: tuple[float, float], params: PursuitParams, final: bool = True
+) -> PursuitOutput:
+    """One cycle of the law toward `target` (x, y in m). `final` enables the slow
+    approach; every waypoint has a zone inside which the robot stops (`reached`)."""
+    tx, ty = target
+    dist = math.hypot(tx - pose.x, ty - pose.y)
+    theta = bearing(pose.x, pose.y, pose.yaw, tx, ty)
+    look = lookahead(dist, params.lookahead_min, params.lookahead_max)
+    kappa = curvature(theta, look)
+    if dist <= params.waypoint_zone:
+        return PursuitOutput(0.0, 0.0, 0.0, 0.0, kappa, reached=True, rotating=False)
+    if abs(theta) > params.rotate_in_place:
+        # A target behind would otherwise give a wide loop (κ ≤ 2/L); a ball turns on
+        # the spot at no cost, so face it first.
+        left, right, omega = spin(theta, params.turn_wheel_speed, params.track)
+        omega *= params.shell_ratio
+        return PursuitOutput(left, right, 0.0, omega, kappa, reached=False, rotating=True)
+    v = regulated_speed(
+        kappa,
+        params.cruise_speed,
+        params.min_turn_radius,
+        params.min_speed,
+        remaining=dist if final else math.inf,
+        approach_dist=params.approach_dist,
+    )
+    # κ is geometry, so the shell ratio scales both wheels alike.
+    left, right = wheel_speeds(v / params.shell_ratio, kappa, params.track, params.max_wheel_speed)
+    v_out, omega = forward(left, right, params.track, params.shell_ratio)
+    return PursuitOutput(left, right, v_out, omega, kappa, reached=False, rotating=False)
