@@ -172,6 +172,9 @@ class AvoidanceConfig(Section):
     detour_timeout_s: float = Field(
         15.0, gt=0, description="Give up the intermediate waypoint after this long, s."
     )
+    zero_alpha_turn: Literal["ccw", "cw"] = Field(
+        "ccw", description="Turn direction for an obstacle dead ahead (α = 0), ccw or cw."
+    )
 
 
 class DrivetrainConfig(Section):
@@ -180,6 +183,9 @@ class DrivetrainConfig(Section):
     accel_mps2: float = Field(0.2, gt=0, description="Acceleration limit per wheel, m/s².")
     max_decel_mps2: float = Field(
         2.0, gt=0, description="Deceleration of an abrupt stop (motor limit), m/s²."
+    )
+    shell_speed_ratio: float = Field(
+        1.0, gt=0, description="Ball (shell) speed over wheel surface speed (≈ 1), ratio."
     )
 
 
