@@ -233,13 +233,21 @@ class ZenohConfig(Section):
 
     mode: Literal["peer", "client", "router"] = Field("peer", description="Zenoh session mode.")
     connect: tuple[str, ...] = Field(
-        ("tcp/127.0.0.1:7447",), description="Endpoints to connect to."
+        (), description="Endpoints to connect to (empty: use discovery_endpoint)."
     )
     listen: tuple[str, ...] = Field(
-        ("tcp/127.0.0.1:0",), description="Endpoints to listen on (127.0.0.1 only by default)."
+        (), description="Endpoints to listen on (empty: use discovery_endpoint)."
+    )
+    discovery_endpoint: str = Field(
+        "tcp/127.0.0.1:7447",
+        description="With no listen/connect set, the first process listens here and the "
+        "others listen on 127.0.0.1:0 and connect to it (gossip does the rest).",
     )
     multicast_scouting: bool = Field(
         False, description="Zenoh multicast scouting (off: it would leave the loopback)."
+    )
+    gossip_scouting: bool = Field(
+        True, description="Peers tell each other about peers (finds all from one endpoint)."
     )
     lease_ms: int = Field(
         1000, ge=100, description="Link lease: a frozen peer is seen after about this, ms."
@@ -257,6 +265,12 @@ class CommandsConfig(Section):
         100.0, gt=0, description="Waypoints must satisfy |x|, |y| ≤ this, m."
     )
     status_hz: float = Field(5.0, gt=0, description="Status publication rate, Hz.")
+    max_payload_bytes: int = Field(
+        65536, ge=64, description="Larger command payloads are refused unparsed, bytes."
+    )
+    reply_timeout_s: float = Field(
+        3.0, gt=0, description="How long `virgort cmd` waits for a reply, s."
+    )
 
 
 class SerialConfig(Section):

@@ -1,0 +1,97 @@
+"""The plant link over real Zenoh sessions on loopback: samples, wheels, liveliness."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import pytest
+
+from virgort.messages import MagSample, PlantStatus, Pose, WheelCommand
+from virgort.runtime.clock import MonotonicClock
+from virgort.runtime.plant import PlantPorts
+from virgort.transport.plant_server import PlantServer
+from virgort.transport.session import free_tcp_port, loopback_pair, open_session
+from virgort.transport.zenoh_plant import ZenohPlant
+
+pytestmark = pytest.mark.zenoh
+
+
+async def _until(pred, timeout=3.0):
+    t0 = time.monotonic()
+    while not pred():
+        if time.monotonic() - t0 > timeout:
+            return False
+        await asyncio.sleep(0.005)
+    return True
+
+
+def test_samples_and_wheels_cross_the_link():
+    """Plant samples reach the runtime's ports; runtime wheel commands reach the plant."""
+    a_cfg, b_cfg = loopback_pair(free_tcp_port())
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        got_wheels: list[WheelCommand] = []
+        with open_session(a_cfg) as sa, open_session(b_cfg) as sb:
+            server = PlantServer(sa, "r1")
+            server.on_wheels(got_wheels.append, loop=loop)
+            plant = ZenohPlant(sb, "r1")
+            ports = PlantPorts.create(MonotonicClock())
+            task = asyncio.create_task(plant.run(ports))
+            assert await _until(plant.link_ok), "plant liveliness never seen"
+            assert await _until(lambda: server.runtime_alive)
+            await asyncio.sleep(0.2)  # let subscriptions propagate
+            mag = MagSample(1.0, 1, 1e-5, -2e-5, 3e-5, 0.5, 0.1)
+            pose = Pose(1.0, 1, 0.1, 0.2, 0.3, 0.04, 0.0)
+            server.publish_mag(mag)
+            server.publish_pose(pose)
+            server.publish_status(PlantStatus(1.0, 1, contact=True))
+            assert await _until(lambda: ports.status.peek() is not None)
+            assert await _until(lambda: ports.mag.peek() is not None)
+            assert ports.mag.peek().value == mag
+            assert await _until(lambda: ports.pose.peek() is not None)
+            assert ports.pose.peek().value == pose
+            assert ports.status.peek().value.contact is True
+            plant.command_wheels(WheelCommand(2.0, 5, 0.03, -0.03, "track"))
+            assert await _until(lambda: got_wheels)
+            assert got_wheels[0] == WheelCommand(2.0, 5, 0.03, -0.03, "track")
+            # A garbage payload on the wheels key is counted, not delivered.
+            sb.put(server.keys.wheels, b'{"t":1,"seq":1,"left":NaN,"right":0}')
+            assert await _until(lambda: server.counters["wheels_bad"] == 1)
+            assert len(got_wheels) == 1
+            task.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await task
+            plant.close()
+            server.close()
+
+    asyncio.run(main())
+
+
+def test_plant_loss_is_seen_by_link_ok():
+    """Closing the plant's session makes link_ok() false within a fraction of a second."""
+    a_cfg, b_cfg = loopback_pair(free_tcp_port())
+
+    async def main():
+        with open_session(b_cfg) as sb:
+            plant = ZenohPlant(sb, "r2")
+            ports = PlantPorts.create(MonotonicClock())
+            task = asyncio.create_task(plant.run(ports))
+            sa = open_session(a_cfg)
+            try:
+                PlantServer(sa, "r2")
+                assert await _until(plant.link_ok, 5.0)
+            finally:
+                t0 = time.monotonic()
+                sa.close()
+            assert await _until(lambda: not plant.link_ok(), 2.0)
+            lost = time.monotonic() - t0
+            task.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await task
+            plant.close()
+            return lost
+
+    lost = asyncio.run(main())
+    assert lost < 1.0

@@ -1,0 +1,131 @@
+"""Zenoh sessions: a zenoh.Config built from `ZenohConfig` and the usual Zenoh CLI flags.
+
+Every session virgort opens comes from here, so every one has multicast scouting off,
+a short lease (a frozen peer is seen in about a second) and, by default, loopback-only
+endpoints. A config file loads first; virgort's settings and the flags override it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from collections.abc import Sequence
+from typing import Any
+
+import zenoh
+
+from virgort.config import ZenohConfig
+from virgort.errors import TransportError
+
+log = logging.getLogger(__name__)
+
+
+def add_session_args(parser: argparse.ArgumentParser) -> None:
+    """The flags of Zenoh's own tools: --mode, --connect, --listen, --zenoh-config."""
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--mode", "-m", choices=["peer", "client", "router"], default=None,
+                   help="Zenoh session mode (default from config: peer)")
+    g.add_argument("--connect", "-e", action="append", default=None, metavar="ENDPOINT",
+                   help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    g.add_argument("--listen", "-l", action="append", default=None, metavar="ENDPOINT",
+                   help="endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable)")
+    g.add_argument("--zenoh-config", default=None, metavar="FILE.json5",
+                   help="Zenoh JSON5 config loaded first; flags override it")
+    g.add_argument("--no-multicast-scouting", action="store_true",
+                   help="keep multicast scouting off (it is off unless the config enables it)")
+
+
+def zenoh_config_from_args(base: ZenohConfig, args: argparse.Namespace) -> ZenohConfig:
+    """`base` with whatever session flags were given on the command line."""
+    changes: dict[str, Any] = {}
+    if getattr(args, "mode", None):
+        changes["mode"] = args.mode
+    if getattr(args, "connect", None):
+        changes["connect"] = tuple(args.connect)
+    if getattr(args, "listen", None):
+        changes["listen"] = tuple(args.listen)
+    if getattr(args, "zenoh_config", None):
+        changes["config_file"] = args.zenoh_config
+    if getattr(args, "no_multicast_scouting", False):
+        changes["multicast_scouting"] = False
+    return base.model_copy(update=changes) if changes else base
+
+
+def _insert(conf: zenoh.Config, key: str, value: Any) -> None:
+    try:
+        conf.insert_json5(key, json.dumps(value))
+    except Exception as exc:  # zenoh raises its own ZError (and ValueError on bad JSON)
+        raise TransportError(f"zenoh config {key}={value!r} refused: {exc}") from exc
+
+
+def build_zenoh_config(
+    zc: ZenohConfig,
+    *,
+    listen: Sequence[str] | None = None,
+    connect: Sequence[str] | None = None,
+) -> zenoh.Config:
+    """A zenoh.Config for `zc`; `listen`/`connect` (when given) replace zc's endpoints."""
+    if zc.config_file:
+        try:
+            conf = zenoh.Config.from_file(zc.config_file)
+        except Exception as exc:
+            raise TransportError(f"cannot load zenoh config {zc.config_file}: {exc}") from exc
+    else:
+        conf = zenoh.Config()
+    _insert(conf, "mode", zc.mode)
+    lis = list(listen if listen is not None else zc.listen)
+    con = list(connect if connect is not None else zc.connect)
+    if lis or not zc.config_file:
+        _insert(conf, "listen/endpoints", lis)
+    if con or not zc.config_file:
+        _insert(conf, "connect/endpoints", con)
+    _insert(conf, "scouting/multicast/enabled", bool(zc.multicast_scouting))
+    _insert(conf, "scouting/gossip/enabled", bool(zc.gossip_scouting))
+    _insert(conf, "transport/link/tx/lease", int(zc.lease_ms))
+    return conf
+
+
+def _open(conf: zenoh.Config) -> zenoh.Session:
+    try:
+        return zenoh.open(conf)
+    except Exception as exc:
+        raise TransportError(f"cannot open zenoh session: {exc}") from exc
+
+
+def open_session(zc: ZenohConfig) -> zenoh.Session:
+    """Open a session. With no endpoints anywhere (no flags, no file), the first process
+    on the machine takes `discovery_endpoint` and later ones connect to it: processes
+    find each other with every packet on loopback and no multicast."""
+    auto = not zc.listen and not zc.connect and not zc.config_file
+    if not auto:
+        return _open(build_zenoh_config(zc))
+    hub = zc.discovery_endpoint
+    if zc.mode == "client":
+        return _open(build_zenoh_config(zc, listen=[], connect=[hub]))
+    try:
+        session = zenoh.open(build_zenoh_config(zc, listen=[hub], connect=[]))
+        log.info("zenoh: listening on %s (discovery endpoint)", hub)
+        return session
+    except Exception as exc:  # most likely: another virgort process already holds it
+        log.info("zenoh: %s taken (%s); connecting to it", hub, str(exc).split(" at ")[0])
+    host = hub.split("/", 1)[1].rsplit(":", 1)[0] if "/" in hub else "127.0.0.1"
+    proto = hub.split("/", 1)[0] if "/" in hub else "tcp"
+    return _open(build_zenoh_config(zc, listen=[f"{proto}/{host}:0"], connect=[hub]))
+
+
+def free_tcp_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago (for tests and tools)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def loopback_pair(port: int, **changes: Any) -> tuple[ZenohConfig, ZenohConfig]:
+    """Two peer configs on 127.0.0.1: the first listens on `port`, the second connects."""
+    hub = f"tcp/127.0.0.1:{port}"
+    a = ZenohConfig(listen=(hub,), **changes)
+    b = ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,), **changes)
+    return a, b

@@ -1,0 +1,114 @@
+"""`ZenohPlant`: the runtime's `Plant` when the robot (sim or serial bridge) is another
+process reached over Zenoh.
+
+Subscribers decode on Zenoh's thread and hand values to the runtime's ports only through
+`loop.call_soon_threadsafe`; wheel commands are published at once. The plant's liveliness
+token (alive/plant) drives `link_ok`; this side holds alive/runtime for the plant.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from virgort.errors import TransportError
+from virgort.messages import WheelCommand
+from virgort.runtime.plant import PlantPorts
+from virgort.transport import codec
+from virgort.transport.keys import RobotKeys
+
+log = logging.getLogger(__name__)
+
+
+class ZenohPlant:
+    """A robot behind Zenoh, seen through the `Plant` interface."""
+
+    def __init__(self, session: zenoh.Session, robot_id: str,
+                 on_link_change: Callable[[bool], None] | None = None):
+        self.keys = RobotKeys(robot_id)
+        self._session = session
+        self._plant_alive = False
+        self._on_link_change = on_link_change
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self.counters: dict[str, int] = {
+            "mag": 0, "pose": 0, "status": 0, "bad_payload": 0, "dropped": 0,
+            "wheels_sent": 0, "link_changes": 0,
+        }
+        try:
+            self._pub_wheels = session.declare_publisher(
+                self.keys.wheels, express=True,
+                congestion_control=zenoh.CongestionControl.DROP)
+            self._token = session.liveliness().declare_token(self.keys.alive_runtime)
+        except zenoh.ZError as exc:
+            raise TransportError(f"zenoh plant {robot_id}: {exc}") from exc
+
+    def link_ok(self) -> bool:
+        return self._plant_alive
+
+    def command_wheels(self, cmd: WheelCommand) -> None:
+        try:
+            self._pub_wheels.put(codec.encode_wheels(cmd))
+        except zenoh.ZError as exc:
+            raise TransportError(f"wheel command not sent: {exc}") from exc
+        self.counters["wheels_sent"] += 1
+
+    async def run(self, ports: PlantPorts) -> None:
+        loop = asyncio.get_running_loop()
+        self._loop = loop
+        subs: list[Any] = []
+
+        def deliver(kind: str, send: Callable[[Any], Any],
+                    decode: Callable[[bytes], Any]) -> Callable[[zenoh.Sample], None]:
+            def on_sample(sample: zenoh.Sample) -> None:  # Zenoh's thread: never block
+                try:
+                    value = decode(sample.payload.to_bytes())
+                except codec.DecodeError as exc:
+                    self.counters["bad_payload"] += 1
+                    log.debug("%s: bad payload dropped: %s", kind, exc)
+                    return
+                try:
+                    loop.call_soon_threadsafe(send, value)
+                except RuntimeError:  # loop closed while shutting down
+                    self.counters["dropped"] += 1
+                    return
+                self.counters[kind] += 1
+            return on_sample
+
+        try:
+            subs.append(self._session.declare_subscriber(
+                self.keys.mag, deliver("mag", ports.mag.send, codec.decode_mag)))
+            subs.append(self._session.declare_subscriber(
+                self.keys.pose, deliver("pose", ports.pose.send, codec.decode_pose)))
+            subs.append(self._session.declare_subscriber(
+                self.keys.plant_status,
+                deliver("status", ports.status.send, codec.decode_plant_status)))
+            subs.append(self._session.liveliness().declare_subscriber(
+                self.keys.alive_plant, self._on_live, history=True))
+        except zenoh.ZError as exc:
+            raise TransportError(f"zenoh plant {self.keys.robot_id}: {exc}") from exc
+        try:
+            await asyncio.Event().wait()  # the subscribers do the work until cancelled
+        finally:
+            for s in subs:
+                with contextlib.suppress(zenoh.ZError):
+                    s.undeclare()
+
+    def _on_live(self, sample: zenoh.Sample) -> None:
+        alive = sample.kind == zenoh.SampleKind.PUT
+        # A plain bool store is atomic; readers on the loop thread see it next tick.
+        self._plant_alive = alive
+        self.counters["link_changes"] += 1
+        log.info("plant %s %s", self.keys.robot_id, "alive" if alive else "gone")
+        if self._on_link_change is not None and self._loop is not None:
+            with contextlib.suppress(RuntimeError):
+                self._loop.call_soon_threadsafe(self._on_link_change, alive)
+
+    def close(self) -> None:
+        for e in (self._token, self._pub_wheels):
+            with contextlib.suppress(zenoh.ZError):
+                e.undeclare()
