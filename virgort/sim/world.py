@@ -1,0 +1,651 @@
+"""The simulated world: robots (ball kinematics, motor limits, tumble, watchdog), obstacles,
+contacts and the magnetometer each robot would read. Pure stepping on the world's own time;
+no clock or I/O — `virgort.sim.plant` puts it on a clock and delivers its samples.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import ClassVar, Protocol
+
+import numpy as np
+
+from virgort.config import VirgoConfig
+from virgort.errors import VirgortError
+from virgort.messages import MagSample, PlantStatus, Pose
+
+UT = 1e-6  # tesla per µT
+MU0_4PI = 1e-7
+NEAR_M = 0.1  # below this clearance every physics step checks contacts exactly
+FAR_CHECK_STEPS = 20
+
+# ---------------------------------------------------------------------------
+# Obstacles (world frame, SI)
+
+
+@dataclass(frozen=True, slots=True)
+class Wall:
+    """A steel wall: the line through (x, y) along `yaw`. `length_m` None → infinite,
+    else a segment of that length centred on (x, y)."""
+
+    x: float
+    y: float
+    yaw: float
+    length_m: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Box:
+    """A steel cube (square footprint of side `size_m`), centred on (x, y), turned by yaw."""
+
+    x: float
+    y: float
+    size_m: float
+    yaw: float = 0.0
+
+
+Obstacle = Wall | Box
+
+
+def nearest_point(obstacle: Obstacle, px: float, py: float) -> tuple[float, float, float]:
+    """Nearest surface point (qx, qy) of `obstacle` to (px, py) and the signed distance
+    (negative inside a box)."""
+    c, s = math.cos(obstacle.yaw), math.sin(obstacle.yaw)
+    dx, dy = px - obstacle.x, py - obstacle.y
+    u, w = c * dx + s * dy, -s * dx + c * dy  # point in the obstacle's own frame
+    if isinstance(obstacle, Wall):
+        half = math.inf if obstacle.length_m is None else obstacle.length_m / 2
+        uq = min(max(u, -half), half)
+        qx, qy = obstacle.x + c * uq, obstacle.y + s * uq
+        return qx, qy, math.hypot(px - qx, py - qy)
+    h = obstacle.size_m / 2
+    if abs(u) <= h and abs(w) <= h:  # inside: push out through the nearest face
+        if h - abs(u) < h - abs(w):
+            uq, wq = math.copysign(h, u), w
+        else:
+            uq, wq = u, math.copysign(h, w)
+        depth = min(h - abs(u), h - abs(w))
+        return obstacle.x + c * uq - s * wq, obstacle.y + s * uq + c * wq, -depth
+    uq, wq = min(max(u, -h), h), min(max(w, -h), h)
+    qx, qy = obstacle.x + c * uq - s * wq, obstacle.y + s * uq + c * wq
+    return qx, qy, math.hypot(px - qx, py - qy)
+
+
+# ---------------------------------------------------------------------------
+# Field models: what an obstacle or another robot adds at our sensor (body frame, T)
+
+
+class FieldModel(Protocol):
+    """The magnetic side of the world, all in the body frame of the sensing robot."""
+
+    def self_residual(self) -> np.ndarray:
+        """The robot's own assembly at its sensor (zero when perfectly built)."""
+        ...
+
+    def box(self, rel_xy: tuple[float, float], size_m: float, rel_yaw: float) -> np.ndarray:
+        """ΔB of a steel box whose centre is at `rel_xy` (body frame), turned by rel_yaw."""
+        ...
+
+    def wall(self, distance_m: float, alpha: float) -> np.ndarray:
+        """ΔB of an infinite wall at `distance_m` from the sensor, normal bearing alpha."""
+        ...
+
+    def robot(self, rel_xy: tuple[float, float], rel_yaw: float) -> np.ndarray:
+        """Field of another robot's assembly centred at rel_xy (body frame)."""
+        ...
+
+
+def _dipole_field(points: np.ndarray, pos: np.ndarray, moments: np.ndarray) -> np.ndarray:
+    """Sum of point-dipole fields (T) at points (N,3) from dipoles at pos (K,3)."""
+    r = points[:, None, :] - pos[None, :, :]
+    d = np.linalg.norm(r, axis=2)[..., None]
+    rhat = r / d
+    mdot = np.sum(moments[None, :, :] * rhat, axis=2)[..., None]
+    return np.sum(MU0_4PI * (3 * mdot * rhat - moments[None, :, :]) / d**3, axis=1)
+
+
+class LawFieldModel:
+    """Fallback when `virgort.magnetics` is absent: the paper's eq. (6) toward the nearest
+    obstacle surface (D from the sensor, cm), twice that for walls (the image model of an
+    infinite wall is about twice the finite cube's fit), and two opposing point dipoles
+    for a robot's own magnets."""
+
+    def __init__(self, cfg: VirgoConfig):
+        self.k = cfg.detector.fit_k_ut_cm3 * UT * 1e-6  # T·m³
+        self.n = cfg.detector.fit_n
+        m = cfg.magnets
+        # Magnet d: 1/2 in square, 1/8 in thick; the law only needs a plausible moment.
+        side, thick = 0.0127, 0.003175
+        moment = m.br_T * side * side * thick / (4e-7 * math.pi)
+        h = (m.separation_m + thick) / 2
+        tilt = math.radians(m.misalignment_deg)
+        # N faces inward: the top magnet points down, the bottom one up.
+        self._pos = np.array([[0.0, 0.0, h], [0.0, 0.0, -h]])
+        self._mom = np.array([
+            [moment * math.sin(tilt), 0.0, -moment * math.cos(tilt)],
+            [0.0, 0.0, moment],
+        ])
+        self._sensor = np.asarray(m.sensor_offset_m, dtype=float)
+
+    def _law(self, dx: float, dy: float, scale: float) -> np.ndarray:
+        d = max(math.hypot(dx, dy), 1e-3)
+        mag = scale * self.k / d**self.n
+        return np.array([mag * dx / d, mag * dy / d, 0.0])
+
+    def self_residual(self) -> np.ndarray:
+        return _dipole_field(self._sensor[None, :], self._pos, self._mom)[0]
+
+    def box(self, rel_xy: tuple[float, float], size_m: float, rel_yaw: float) -> np.ndarray:
+        qx, qy, _ = nearest_point(Box(rel_xy[0], rel_xy[1], size_m, rel_yaw), 0.0, 0.0)
+        return self._law(qx, qy, 1.0)
+
+    def wall(self, distance_m: float, alpha: float) -> np.ndarray:
+        return self._law(distance_m * math.cos(alpha), distance_m * math.sin(alpha), 2.0)
+
+    def robot(self, rel_xy: tuple[float, float], rel_yaw: float) -> np.ndarray:
+        c, s = math.cos(rel_yaw), math.sin(rel_yaw)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        pos = self._pos @ rot.T + np.array([rel_xy[0], rel_xy[1], 0.0])
+        return _dipole_field(self._sensor[None, :], pos, self._mom @ rot.T)[0]
+
+
+class MagneticsFieldModel:
+    """The charge model from `virgort.magnetics` (image charges for steel obstacles),
+    evaluated exactly at every call (tens of µs each)."""
+
+    def __init__(self, cfg: VirgoConfig):
+        from virgort.magnetics import assembly, obstacles
+
+        self._obs = obstacles
+        self.assembly = assembly.SensorAssembly.from_config(cfg.magnets)
+        self._sensor = np.asarray(cfg.magnets.sensor_offset_m, dtype=float)
+
+    def self_residual(self) -> np.ndarray:
+        return np.asarray(self.assembly.field_at_sensor(), dtype=float).reshape(3)
+
+    def box(self, rel_xy: tuple[float, float], size_m: float, rel_yaw: float) -> np.ndarray:
+        return np.asarray(
+            self._obs.box_distortion(self.assembly, rel_xy, size_m, rel_yaw), dtype=float
+        )
+
+    def wall(self, distance_m: float, alpha: float) -> np.ndarray:
+        return np.asarray(
+            self._obs.wall_distortion(self.assembly, distance_m, alpha), dtype=float
+        )
+
+    def robot(self, rel_xy: tuple[float, float], rel_yaw: float) -> np.ndarray:
+        return np.asarray(
+            self._obs.source_field(self.assembly, rel_xy, rel_yaw, at=self._sensor), dtype=float
+        )
+
+
+def _rotate_z(v: np.ndarray, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+
+
+class TabulatedFieldModel:
+    """A cache in front of an exact model, filled lazily on a grid and interpolated.
+
+    It relies on the assembly being (nearly) symmetric about its vertical axis: turning
+    the whole scene about the sensor turns ΔB with it (checked against the charge model:
+    under 0.05 % for boxes, walls and robots). So a wall needs a table in distance only,
+    a robot in range only, and a box in the sensor's position in the box's own frame.
+    Grid steps of 0.5 mm (1-D) and 2 mm (box) keep interpolation errors well under 1 %
+    at the shell's 3 cm minimum distance. Tables are shared by every world in the process.
+    """
+
+    STEP_1D_M = 0.0005
+    STEP_2D_M = 0.002
+    _shared: ClassVar[dict[tuple, dict]] = {}
+
+    def __init__(self, exact: FieldModel, key: tuple):
+        self.exact = exact
+        self._key = key
+        self._residual = exact.self_residual()
+
+    def _table(self, *name: object) -> dict:
+        return self._shared.setdefault((*self._key, *name), {})
+
+    def self_residual(self) -> np.ndarray:
+        return self._residual
+
+    def _line(self, table: dict, x: float, fn: Callable[[float], np.ndarray]) -> np.ndarray:
+        f = x / self.STEP_1D_M
+        i = math.floor(f)
+        a = f - i
+        out = []
+        for j in (i, i + 1):
+            val = table.get(j)
+            if val is None:
+                val = table[j] = fn(max(j, 1) * self.STEP_1D_M)
+            out.append(val)
+        return out[0] * (1.0 - a) + out[1] * a
+
+    def wall(self, distance_m: float, alpha: float) -> np.ndarray:
+        table = self._table("wall")
+        return _rotate_z(self._line(table, distance_m, lambda d: self.exact.wall(d, 0.0)), alpha)
+
+    def robot(self, rel_xy: tuple[float, float], rel_yaw: float) -> np.ndarray:
+        table = self._table("robot")
+        r = math.hypot(rel_xy[0], rel_xy[1])
+        base = self._line(table, r, lambda d: self.exact.robot((d, 0.0), 0.0))
+        return _rotate_z(base, math.atan2(rel_xy[1], rel_xy[0]))
+
+    def box(self, rel_xy: tuple[float, float], size_m: float, rel_yaw: float) -> np.ndarray:
+        table = self._table("box", round(size_m, 6))
+        # The sensor in the box's frame (box centre at rel_xy, turned by rel_yaw).
+        c, s = math.cos(rel_yaw), math.sin(rel_yaw)
+        u, w = -(c * rel_xy[0] + s * rel_xy[1]), -(-s * rel_xy[0] + c * rel_xy[1])
+        h = self.STEP_2D_M
+        fu, fw = u / h, w / h
+        i, j = math.floor(fu), math.floor(fw)
+        a, b = fu - i, fw - j
+        vals = []
+        for key in ((i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1)):
+            val = table.get(key)
+            if val is None:
+                pu, pw = key[0] * h, key[1] * h
+                half = size_m / 2
+                if abs(pu) <= half and abs(pw) <= half:
+                    # Only reached in contact; a node inside the steel moves to its face.
+                    if abs(pu) >= abs(pw):
+                        pu = math.copysign(half + 1e-4, pu)
+                    else:
+                        pw = math.copysign(half + 1e-4, pw)
+                val = table[key] = self.exact.box((-pu, -pw), size_m, 0.0)
+            vals.append(val)
+        body = (vals[0] * ((1 - a) * (1 - b)) + vals[1] * (a * (1 - b))
+                + vals[2] * ((1 - a) * b) + vals[3] * (a * b))
+        return _rotate_z(body, rel_yaw)
+
+
+def make_field_model(cfg: VirgoConfig) -> FieldModel:
+    """The field model the config asks for; `auto` uses virgort.magnetics when present."""
+    choice = cfg.sim.field_model
+    if choice == "law":
+        return LawFieldModel(cfg)
+    try:
+        exact = MagneticsFieldModel(cfg)
+    except (ImportError, AttributeError) as exc:
+        if choice != "auto":
+            raise VirgortError(f"sim.field_model={choice} but virgort.magnetics: {exc}") from exc
+        return LawFieldModel(cfg)
+    if choice == "model_exact":
+        return exact
+    return TabulatedFieldModel(exact, ("model", cfg.magnets.model_dump_json()))
+
+
+# ---------------------------------------------------------------------------
+# Robots
+
+
+@dataclass(frozen=True, slots=True)
+class TumbleEvent:
+    t: float
+    speed_mps: float
+    decel_mps2: float
+
+
+@dataclass
+class SimRobot:
+    """One ball in the world. Fields are the true state; samples add noise."""
+
+    robot_id: str
+    index: int
+    x: float
+    y: float
+    yaw: float
+    parked: bool = False
+    target_left: float = 0.0
+    target_right: float = 0.0
+    left: float = 0.0  # actual wheel surface speeds, m/s
+    right: float = 0.0
+    v: float = 0.0
+    omega: float = 0.0
+    cmd_t: float = -math.inf
+    commands: int = 0
+    watchdog_stopped: bool = False
+    watchdog_trips: int = 0
+    tumble: TumbleEvent | None = None
+    contact: bool = False
+    contacts: int = 0
+    min_clearance_m: float = math.inf
+    path_length_m: float = 0.0
+    trace: list[tuple[float, float, float, float, float]] = field(default_factory=list)
+    mag_seq: int = 0
+    pose_seq: int = 0
+    status_seq: int = 0
+    # Lower bound on the clearance, so exact checks run only near something.
+    _free_m: float = -1.0
+    _unchecked: int = 0
+    _status_dirty: bool = True
+
+    @property
+    def tumbled(self) -> bool:
+        return self.tumble is not None
+
+
+Callback = Callable[[str, object], None]
+
+
+class SimWorld:
+    """Robots and obstacles on one fixed physics grid (`sim.physics_hz`).
+
+    `advance_to(t)` integrates whole steps up to `t` and emits, to subscribers, each
+    robot's MagSample (`mag_hz`), Pose (`pose_hz`) and PlantStatus (`status_hz`, and at
+    once on a tumble, contact or watchdog edge). Deterministic for a given seed.
+    """
+
+    def __init__(
+        self, cfg: VirgoConfig, obstacles: Iterable[Obstacle] = (), seed: int | None = None,
+        *, start: float = 0.0, field_model: FieldModel | None = None,
+    ):
+        self.cfg = cfg
+        self.obstacles: list[Obstacle] = list(obstacles)
+        self.seed = cfg.sim.seed if seed is None else seed
+        self.field = field_model if field_model is not None else make_field_model(cfg)
+        sim = cfg.sim
+        self.dt = 1.0 / sim.physics_hz
+        self.radius = cfg.robot.shell_radius_m
+        self.track = cfg.robot.track_m
+        self.max_wheel = cfg.robot.max_wheel_speed_mps
+        self.robots: dict[str, SimRobot] = {}
+        self._order: list[SimRobot] = []
+        self._rngs: list[np.random.Generator] = []
+        self._earth = np.asarray(sim.earth_field_ut, dtype=float) * UT
+        self._residual = self.field.self_residual()
+        self._subs: dict[str, list[tuple[Callback | None, Callback | None, Callback | None]]] = {}
+        self.reset_time(start)
+
+    # -- setup --------------------------------------------------------------
+
+    def reset_time(self, start: float) -> None:
+        """Put the world's time origin at `start` (before the first step)."""
+        self.t0 = float(start)
+        self.k = 0
+        sim = self.cfg.sim
+        self._due = {
+            "mag": self.t0 + 1.0 / sim.mag_hz,
+            "pose": self.t0 + 1.0 / sim.pose_hz,
+            "status": self.t0,
+            "trace": self.t0,
+        }
+        self._period = {
+            "mag": 1.0 / sim.mag_hz, "pose": 1.0 / sim.pose_hz,
+            "status": 1.0 / sim.status_hz, "trace": 1.0 / sim.trace_hz,
+        }
+
+    @property
+    def t(self) -> float:
+        return self.t0 + self.k * self.dt
+
+    def add_robot(self, robot_id: str, x: float, y: float, yaw: float, *,
+                  parked: bool = False) -> SimRobot:
+        if robot_id in self.robots:
+            raise VirgortError(f"robot {robot_id!r} is already in the world")
+        r = SimRobot(robot_id, len(self._order), float(x), float(y), float(yaw), parked=parked)
+        self.robots[robot_id] = r
+        self._order.append(r)
+        # One stream per robot, so adding a robot never changes another robot's noise.
+        self._rngs.append(np.random.default_rng([self.seed, r.index]))
+        return r
+
+    def subscribe(self, robot_id: str, *, on_mag: Callback | None = None,
+                  on_pose: Callback | None = None, on_status: Callback | None = None) -> None:
+        """Call `on_x(robot_id, sample)` as each of the robot's samples is produced.
+        Callbacks run inside `advance_to` and must not block."""
+        if robot_id not in self.robots:
+            raise VirgortError(f"no robot {robot_id!r} in the world")
+        self._subs.setdefault(robot_id, []).append((on_mag, on_pose, on_status))
+
+    # -- commands -------------------------------------------------------------
+
+    def command(self, robot_id: str, left: float, right: float, now: float | None = None) -> None:
+        """Set a robot's wheel targets (latest wins) and feed its watchdog. With `now`,
+        the world first catches up to that time, so the command takes effect on time."""
+        if now is not None:
+            self.advance_to(now)
+        r = self.robots[robot_id]
+        r.target_left = float(left)
+        r.target_right = float(right)
+        r.cmd_t = self.t
+        r.commands += 1
+
+    # -- stepping ---------------------------------------------------------------
+
+    def next_emit_time(self) -> float:
+        """Grid time of the next sample (when a plant loop should wake)."""
+        due = min(self._due["mag"], self._due["pose"], self._due["status"])
+        steps = math.ceil((due - self.t0) / self.dt - 1e-9)
+        return self.t0 + max(steps, self.k + 1) * self.dt
+
+    def advance_to(self, t: float) -> None:
+        """Integrate every whole physics step up to `t`, emitting samples as they fall due."""
+        while self.t0 + (self.k + 1) * self.dt <= t + 1e-9:
+            self.step()
+
+    def step(self, dt: float | None = None) -> None:
+        """One physics step (of the grid's dt; a `dt` argument must match it)."""
+        if dt is not None and abs(dt - self.dt) > 1e-12:
+            raise VirgortError(f"step dt {dt} differs from the physics grid {self.dt}")
+        dt = self.dt
+        self.k += 1
+        now = self.t
+        for r in self._order:
+            self._move(r, now, dt)
+        self._collide()
+        due, period = self._due, self._period
+        if now >= due["trace"] - 1e-9:
+            for r in self._order:
+                if not r.parked:
+                    r.trace.append((now, r.x, r.y, r.yaw, r.v))
+            due["trace"] += period["trace"]
+        for name, emit in (("mag", self._emit_mag), ("pose", self._emit_pose)):
+            if now >= due[name] - 1e-9:
+                emit(now)
+                while due[name] <= now + 1e-9:
+                    due[name] += period[name]
+        periodic = now >= due["status"] - 1e-9
+        if periodic:
+            while due["status"] <= now + 1e-9:
+                due["status"] += period["status"]
+        self._emit_status(now, periodic)
+
+    def _move(self, r: SimRobot, now: float, dt: float) -> None:
+        sim = self.cfg.sim
+        if r.tumble is not None:
+            r.left = r.right = r.v = r.omega = 0.0
+            return
+        stale = now - r.cmd_t > sim.watchdog_s
+        if stale != r.watchdog_stopped and r.commands:
+            r.watchdog_stopped = stale
+            r._status_dirty = True
+            if stale:
+                r.watchdog_trips += 1
+        if stale:
+            tl = tr = 0.0
+        else:
+            lim = self.max_wheel
+            tl = min(max(r.target_left, -lim), lim)
+            tr = min(max(r.target_right, -lim), lim)
+        step = sim.motor_accel_mps2 * dt
+        r.left += min(max(tl - r.left, -step), step)
+        r.right += min(max(tr - r.right, -step), step)
+        v_prev = r.v
+        v = 0.5 * (r.left + r.right)
+        omega = (r.right - r.left) / self.track
+        decel = (abs(v_prev) - abs(v)) / dt
+        if decel > sim.tumble_decel_mps2 and abs(v_prev) > sim.tumble_speed_mps:
+            r.tumble = TumbleEvent(now, abs(v_prev), decel)
+            r.left = r.right = r.v = r.omega = 0.0
+            r.target_left = r.target_right = 0.0
+            r._status_dirty = True
+            return
+        r.v, r.omega = v, omega
+        if v == 0.0 and omega == 0.0:
+            return
+        mid = r.yaw + 0.5 * omega * dt
+        r.x += v * math.cos(mid) * dt
+        r.y += v * math.sin(mid) * dt
+        r.yaw = math.remainder(r.yaw + omega * dt, math.tau)
+        r.path_length_m += abs(v) * dt
+
+    def _collide(self) -> None:
+        """Contacts and non-penetration: shells are pushed out of obstacles and apart."""
+        radius = self.radius
+        # Both this robot and any other may close in by one full-speed step.
+        shrink = 2.0 * self.max_wheel * self.dt * 1.5
+        n = len(self._order)
+        for r in self._order:
+            r._free_m -= shrink
+            r._unchecked += 1
+            # Exact checks near anything (contacts, near misses); far away, a look every
+            # FAR_CHECK_STEPS steps keeps min_clearance_m honest to about a centimetre.
+            if r._free_m > NEAR_M and r._unchecked < FAR_CHECK_STEPS:
+                continue
+            r._unchecked = 0
+            best = math.inf
+            for ob in self.obstacles:
+                qx, qy, d = nearest_point(ob, r.x, r.y)
+                gap = d - radius
+                if gap < 0.0:  # penetrating: move the shell back onto the surface
+                    nx, ny = r.x - qx, r.y - qy
+                    norm = math.hypot(nx, ny)
+                    if d < 0.0 or norm < 1e-12:
+                        nx, ny, norm = -nx, -ny, max(norm, 1e-12)
+                    r.x = qx + nx / norm * radius
+                    r.y = qy + ny / norm * radius
+                best = min(best, gap)
+            if n > 1:
+                for o in self._order:
+                    if o is r:
+                        continue
+                    dx, dy = r.x - o.x, r.y - o.y
+                    d = math.hypot(dx, dy)
+                    gap = d - 2 * radius
+                    if gap < 0.0:
+                        push = -gap / 2 + 1e-9
+                        ux, uy = (dx / d, dy / d) if d > 1e-12 else (1.0, 0.0)
+                        r.x += ux * push
+                        r.y += uy * push
+                        o.x -= ux * push
+                        o.y -= uy * push
+                        o._free_m = -1.0
+                    best = min(best, gap)
+            r._free_m = best
+            r.min_clearance_m = min(r.min_clearance_m, max(best, 0.0))
+            touching = best <= 1e-4
+            if touching != r.contact:
+                r.contact = touching
+                r._status_dirty = True
+                if touching:
+                    r.contacts += 1
+
+    # -- samples -------------------------------------------------------------
+
+    def mag_field(self, r: SimRobot) -> np.ndarray:
+        """The true body-frame field at robot `r`'s sensor, T (no noise)."""
+        c, s = math.cos(r.yaw), math.sin(r.yaw)
+        e = self._earth
+        b = np.array([c * e[0] + s * e[1], -s * e[0] + c * e[1], e[2]]) + self._residual
+        cutoff = self.cfg.sim.field_cutoff_m
+        for ob in self.obstacles:
+            qx, qy, d = nearest_point(ob, r.x, r.y)
+            if d > cutoff:
+                continue
+            if isinstance(ob, Box):
+                dx, dy = ob.x - r.x, ob.y - r.y
+                b += self.field.box((c * dx + s * dy, -s * dx + c * dy), ob.size_m, ob.yaw - r.yaw)
+            else:
+                # A finite wall counts as the infinite wall through its nearest point
+                # (edge effects ignored); for an infinite wall that is exact.
+                alpha = math.atan2(qy - r.y, qx - r.x) - r.yaw
+                b += self.field.wall(max(d, 1e-4), alpha)
+        for o in self._order:
+            if o is r:
+                continue
+            dx, dy = o.x - r.x, o.y - r.y
+            if dx * dx + dy * dy > cutoff * cutoff:
+                continue
+            b += self.field.robot((c * dx + s * dy, -s * dx + c * dy), o.yaw - r.yaw)
+        return b
+
+    def sample_mag(self, r: SimRobot, now: float | None = None) -> MagSample:
+        """A noisy magnetometer reading with the IMU yaw (draws from r's noise stream)."""
+        sim = self.cfg.sim
+        rng = self._rngs[r.index]
+        noise = rng.standard_normal(4)
+        b = self.mag_field(r)
+        sig = sim.mag_noise_ut * UT
+        r.mag_seq += 1
+        yaw = math.remainder(r.yaw + math.radians(sim.yaw_noise_deg) * noise[3], math.tau)
+        return MagSample(self.t if now is None else now, r.mag_seq,
+                         float(b[0] + sig * noise[0]), float(b[1] + sig * noise[1]),
+                         float(b[2] + sig * noise[2]), yaw, r.omega)
+
+    def sample_pose(self, r: SimRobot, now: float | None = None) -> Pose:
+        sim = self.cfg.sim
+        nx, ny = self._rngs[r.index].standard_normal(2) * sim.pose_noise_m
+        r.pose_seq += 1
+        return Pose(self.t if now is None else now, r.pose_seq, r.x + float(nx),
+                    r.y + float(ny), r.yaw, r.v, r.omega)
+
+    def status(self, r: SimRobot, now: float | None = None) -> PlantStatus:
+        r.status_seq += 1
+        faults = ("tumbled",) if r.tumbled else ()
+        return PlantStatus(
+            self.t if now is None else now, r.status_seq, tumbled=r.tumbled,
+            contact=r.contact, watchdog_stopped=r.watchdog_stopped, faults=faults,
+            counters={"contacts": r.contacts, "watchdog_trips": r.watchdog_trips,
+                      "tumbles": int(r.tumbled), "commands": r.commands,
+                      "mag_samples": r.mag_seq, "pose_samples": r.pose_seq},
+        )
+
+    def _emit_mag(self, now: float) -> None:
+        for rid, subs in self._subs.items():
+            r = self.robots[rid]
+            sample = self.sample_mag(r, now)
+            for on_mag, _, _ in subs:
+                if on_mag is not None:
+                    on_mag(rid, sample)
+
+    def _emit_pose(self, now: float) -> None:
+        for rid, subs in self._subs.items():
+            r = self.robots[rid]
+            sample = self.sample_pose(r, now)
+            for _, on_pose, _ in subs:
+                if on_pose is not None:
+                    on_pose(rid, sample)
+
+    def _emit_status(self, now: float, periodic: bool) -> None:
+        for rid, subs in self._subs.items():
+            r = self.robots[rid]
+            if not (periodic or r._status_dirty):
+                continue
+            r._status_dirty = False
+            st = self.status(r, now)
+            for _, _, on_status in subs:
+                if on_status is not None:
+                    on_status(rid, st)
+
+    # -- results -------------------------------------------------------------
+
+    def summary(self) -> dict[str, dict[str, object]]:
+        """Per robot: what happened (for reports and scenario tests), SI units."""
+        return {
+            r.robot_id: {
+                "x_m": r.x, "y_m": r.y, "yaw_rad": r.yaw,
+                "path_length_m": r.path_length_m,
+                "min_clearance_m": r.min_clearance_m,
+                "contacts": r.contacts,
+                "tumbled": r.tumbled,
+                "tumble": None if r.tumble is None else {
+                    "t": r.tumble.t, "speed_mps": r.tumble.speed_mps,
+                    "decel_mps2": r.tumble.decel_mps2},
+                "watchdog_trips": r.watchdog_trips,
+            }
+            for r in self._order if not r.parked
+        }
