@@ -1,0 +1,265 @@
+"""Mock robot firmware behind a pseudo-terminal, for hardware-in-the-loop tests.
+
+`python -m hil.mock_firmware` opens a pty (printing the path to use as its first stdout
+line) or a given port, runs `FirmwareCore` on the robot model in real time, sends no
+faster than the baud rate allows (10 bits per byte) and injects faults on request.
+Events (boot, watchdog trips, resets, disconnects) go to stderr as JSON lines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import select
+import signal
+import sys
+import tempfile
+import time
+import tty
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hil.firmware_core import FirmwareCore
+from hil.robot_model import make_robot
+from virgort.config import VirgoConfig, load_config
+from virgort.errors import VirgortError
+from virgort.serial.protocol import ResetCause
+
+BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
+TX_BACKLOG_S = 0.25  # a UART driver's ring buffer; past it frames are dropped
+
+
+class PtyPort:
+    """A pty of our own, reached through a stable symlink that comes and goes with it,
+    so a disconnect looks to the host like an unplugged USB device."""
+
+    def __init__(self, link: str | None):
+        if link is None:
+            link = str(Path(tempfile.mkdtemp(prefix="virgo-mock-")) / "tty")
+        self.path = link
+        self.fd: int | None = None
+        self._slave: int | None = None
+
+    def open(self) -> None:
+        master, slave = os.openpty()
+        # Raw at once: with the default line discipline our own frames would echo back.
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        self.fd, self._slave = master, slave
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.path)
+        os.symlink(os.ttyname(slave), self.path)
+
+    def close(self) -> None:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.path)
+        for fd in (self.fd, self._slave):
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self.fd = self._slave = None
+
+
+class DevicePort:
+    """A port someone else made (a real UART, a socat pty): opened raw, non-blocking."""
+
+    def __init__(self, path: str):
+        self.path = path
+        self.fd: int | None = None
+
+    def open(self) -> None:
+        fd = os.open(self.path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        if os.isatty(fd):
+            tty.setraw(fd)
+        self.fd = fd
+
+    def close(self) -> None:
+        if self.fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(self.fd)
+        self.fd = None
+
+
+class TxLine:
+    """The UART's transmit side: fault injection, latency, and the baud-rate budget."""
+
+    def __init__(self, baud: int, rng: np.random.Generator, *, corrupt: float, drop: float,
+                 delay_s: float):
+        self.byte_s = BITS_PER_BYTE / baud
+        self.rng = rng
+        self.corrupt = corrupt
+        self.drop = drop
+        self.delay_s = delay_s
+        self.queue: deque[tuple[float, bytes]] = deque()
+        self.queued_bytes = 0
+        self.line_free_at = 0.0
+        self.stats = {"frames": 0, "bytes": 0, "corrupted": 0, "dropped": 0, "overflow": 0,
+                      "void": 0}
+
+    def push(self, frame: bytes, now: float) -> bool:
+        if self.rng.random() < self.drop:
+            self.stats["dropped"] += 1
+            return True
+        if self.rng.random() < self.corrupt:
+            buf = bytearray(frame)
+            i = int(self.rng.integers(0, len(buf) - 1))  # never the delimiter
+            buf[i] ^= 1 << int(self.rng.integers(0, 8))
+            frame = bytes(buf)
+            self.stats["corrupted"] += 1
+        if (self.queued_bytes + len(frame)) * self.byte_s > TX_BACKLOG_S:
+            self.stats["overflow"] += 1
+            return False
+        self.queue.append((now + self.delay_s, frame))
+        self.queued_bytes += len(frame)
+        return True
+
+    def pump(self, fd: int | None, now: float) -> None:
+        while self.queue and self.queue[0][0] <= now and self.line_free_at <= now:
+            _, frame = self.queue.popleft()
+            self.queued_bytes -= len(frame)
+            self.line_free_at = max(self.line_free_at, now) + len(frame) * self.byte_s
+            if fd is None:
+                self.stats["void"] += 1
+                continue
+            try:
+                os.write(fd, frame)
+            except (BlockingIOError, OSError):
+                # Nobody reads the pty and its buffer is full: the bytes go nowhere.
+                self.stats["void"] += 1
+                continue
+            self.stats["frames"] += 1
+            self.stats["bytes"] += len(frame)
+
+
+def emit(event: str, **data: Any) -> None:
+    sys.stderr.write(json.dumps({"event": event, "t": time.monotonic(), **data}) + "\n")
+    sys.stderr.flush()
+
+
+class MockFirmware:
+    def __init__(self, cfg: VirgoConfig, args: argparse.Namespace):
+        self.cfg = cfg
+        self.args = args
+        self.port: PtyPort | DevicePort = (
+            DevicePort(args.port) if args.port else PtyPort(args.link)
+        )
+        rng = np.random.default_rng(args.seed)
+        self.tx = TxLine(args.baud, rng, corrupt=args.corrupt_rate, drop=args.drop_rate,
+                         delay_s=args.delay_ms / 1000.0)
+        self.robot = make_robot(cfg, args.scenario, args.seed)
+        self.stopping = False
+        self._logged = 0
+
+    def _log_events(self) -> None:
+        for ev in self.core.events[self._logged:]:
+            emit(ev.name, fw_t=ev.t, **ev.data)
+        self._logged = len(self.core.events)
+
+    def run(self) -> int:
+        a = self.args
+        self.port.open()
+        sys.stdout.write(self.port.path + "\n")
+        sys.stdout.flush()
+        t0 = time.monotonic()
+        self.core = FirmwareCore(self.cfg, self.robot, t0)
+        dt = 1.0 / self.cfg.sim.physics_hz
+        sim_t = t0
+        disconnect_at = t0 + a.disconnect_after if a.disconnect_after is not None else None
+        reconnect_at: float | None = None
+        reset_at = t0 + a.reset_after if a.reset_after is not None else None
+        buf = bytearray(4096)
+        while not self.stopping:
+            fd = self.port.fd
+            if fd is not None:
+                try:
+                    ready, _, _ = select.select([fd], [], [], 0.001)
+                except (OSError, ValueError):
+                    ready = []
+                if ready:
+                    try:
+                        n = os.readv(fd, [buf])
+                    except (BlockingIOError, OSError):
+                        n = 0  # EIO: no host has the port open right now
+                    if n:
+                        self.core.receive(bytes(buf[:n]), time.monotonic())
+            else:
+                time.sleep(0.001)
+            now = time.monotonic()
+            while sim_t + dt <= now:
+                self.robot.step(dt)
+                sim_t += dt
+            for frame in self.core.tick(now):
+                if not self.tx.push(frame, now):
+                    self.core.tx_dropped += 1
+            self.tx.pump(self.port.fd, now)
+            if disconnect_at is not None and now >= disconnect_at:
+                disconnect_at = None
+                self.port.close()
+                reconnect_at = now + a.disconnect_for
+                emit("disconnect", path=self.port.path)
+            if reconnect_at is not None and now >= reconnect_at:
+                reconnect_at = None
+                self.port.open()
+                emit("reconnect", path=self.port.path)
+            if reset_at is not None and now >= reset_at:
+                reset_at = None
+                self.core.reset(now, ResetCause.SOFTWARE)
+            self._log_events()
+        self.port.close()
+        emit("exit", tx=self.tx.stats, rx=vars(self.core.decoder.stats),
+             watchdog_trips=self.core.watchdog_trips)
+        return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m hil.mock_firmware", description=__doc__)
+    p.add_argument("--port", help="use this existing port instead of opening a pty")
+    p.add_argument("--link", help="path of the symlink to our pty (default: a temp file)")
+    p.add_argument("--baud", type=int, default=115200, help="line rate to keep to, bit/s")
+    p.add_argument("--scenario", help="scenario TOML: the robot's start pose")
+    p.add_argument("--config", help="virgort config TOML")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="SECTION.KEY=VALUE")
+    p.add_argument("--corrupt-rate", type=float, default=0.0,
+                   help="probability of flipping one bit in a sent frame")
+    p.add_argument("--drop-rate", type=float, default=0.0,
+                   help="probability of not sending a frame (its sequence number is used)")
+    p.add_argument("--delay-ms", type=float, default=0.0, help="extra latency of every frame")
+    p.add_argument("--disconnect-after", type=float, metavar="S",
+                   help="close the port after S seconds (the pty path vanishes)")
+    p.add_argument("--disconnect-for", type=float, default=1.0, metavar="S",
+                   help="how long the port stays away")
+    p.add_argument("--reset-after", type=float, metavar="S",
+                   help="reset the microcontroller after S seconds")
+    p.add_argument("--seed", type=int, default=1)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    for name in ("corrupt_rate", "drop_rate"):
+        if not 0.0 <= getattr(args, name) <= 1.0:
+            sys.stderr.write(f"mock_firmware: --{name.replace('_', '-')} must be in [0, 1]\n")
+            return 2
+    try:
+        cfg = load_config(args.config, args.overrides)
+        fw = MockFirmware(cfg, args)
+    except VirgortError as exc:
+        sys.stderr.write(f"mock_firmware: {exc}\n")
+        return 2
+
+    def _stop(signum: int, frame: Any) -> None:
+        fw.stopping = True
+
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+    return fw.run()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
