@@ -135,6 +135,17 @@ def wheel_speeds(v: float, kappa: float, track: float, max_wheel: float) -> tupl
     return saturate(v * (1.0 - half), v * (1.0 + half), max_wheel)
 
 
+def arc_miss(distance: float, theta: float, look: float) -> float:
+    """How far (m) the pure-pursuit arc for look-ahead L passes from a target at
+    `distance` < L and bearing θ. The arc goes through the point at distance L, so a
+    nearer target lies inside the circle and is missed by R − √(R² − d(L − d))."""
+    s = abs(math.sin(theta))
+    if s == 0.0 or distance >= look:
+        return 0.0
+    r = look / (2.0 * s)
+    return r - math.sqrt(max(r * r - distance * (look - distance), 0.0))
+
+
 def spin(direction: float, speed: float, track: float) -> tuple[float, float, float]:
     """Wheel speeds (left, right) and yaw rate for a turn on the spot; direction > 0 is
     counter-clockwise."""
@@ -154,10 +165,13 @@ def pursue(
     kappa = curvature(theta, look)
     if dist <= params.waypoint_zone:
         return PursuitOutput(0.0, 0.0, 0.0, 0.0, kappa, reached=True, rotating=False)
-    if abs(theta) > params.rotate_in_place:
-        # A target behind would otherwise give a wide loop (κ ≤ 2/L); a ball turns on
-        # the spot at no cost, so face it first.
-        left, right, omega = spin(theta, params.turn_wheel_speed, params.track)
+    # A target behind would otherwise give a wide loop (κ ≤ 2/L), and one nearer than L1
+    # off to the side lies inside the L1 arc, which then orbits it for ever. A ball
+    # turns on the spot at no cost, so in both cases face the target first.
+    behind = abs(theta) > params.rotate_in_place
+    if behind or arc_miss(dist, theta, look) > 0.5 * params.waypoint_zone:
+        speed = min(params.turn_wheel_speed, params.max_wheel_speed)
+        left, right, omega = spin(theta, speed, params.track)
         omega *= params.shell_ratio
         return PursuitOutput(left, right, 0.0, omega, kappa, reached=False, rotating=True)
     v = regulated_speed(
