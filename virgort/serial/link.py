@@ -118,7 +118,7 @@ class SerialLink:
         self.port = port
         self.baud = baud
         self.reconnect_s = reconnect_s
-        self._on_frame = on_frame or (lambda f: None)
+        self.on_frame = on_frame or (lambda f: None)  # public: the bridge sets it
         self._on_state = on_state or (lambda up: None)
         self._opener = opener
         self.decoder = FrameDecoder()
@@ -242,7 +242,7 @@ class SerialLink:
             self.last_rx = time.monotonic()
             if frame.msg.TYPE == MsgType.BOOT:
                 self.decoder.restart_sequence()
-            self._on_frame(frame)
+            self.on_frame(frame)
 
     async def flush(self, timeout: float = 0.5) -> None:
         """Wait until the writer thread has handed every queued frame to the port."""
