@@ -1,0 +1,363 @@
+"""Remote commands: one queryable under `virgo/<robot>/cmd/*` in front of the Runtime.
+
+Every query gets exactly one JSON reply, `{"ok": true, "data": ...}` or `{"ok": false,
+"error": {"code", "message", "field"}}`. The Zenoh thread does only cheap work: rate
+limit, size cap, parse and validate. Valid commands cross into the asyncio loop with
+`call_soon_threadsafe`; the loop calls the Runtime and sends the reply.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import zenoh
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from virgort.config import CommandsConfig
+from virgort.errors import CommandError, ConfigError, VirgortError
+from virgort.transport import codec
+from virgort.transport.keys import VERBS, RobotKeys, verb_of
+
+log = logging.getLogger(__name__)
+
+MOTION_VERBS = frozenset({"goto", "waypoints", "resume"})
+MAX_IN_FLIGHT = 32  # commands handed to the loop and not yet answered
+
+
+class CommandTarget(Protocol):
+    """The part of `virgort.runtime.runtime.Runtime` that commands reach."""
+
+    def goto(self, x: float, y: float) -> None: ...
+    def set_waypoints(self, points: list[tuple[float, float]]) -> None: ...
+    def stop(self) -> None: ...
+    def resume(self) -> None: ...
+    def estop(self) -> None: ...
+    def reset(self) -> None: ...
+    def status(self) -> dict: ...
+    def get_params(self) -> dict: ...
+    def set_params(self, changes: dict) -> dict: ...
+
+
+# ---------------------------------------------------------------------------
+# Request models (strict: no strings for numbers, no booleans, no NaN/inf)
+
+
+class _Req(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
+
+
+class Point(_Req):
+    x_m: float
+    y_m: float
+
+
+class GotoReq(Point):
+    pass
+
+
+class WaypointsReq(_Req):
+    points: list[Point] = Field(min_length=1)
+
+
+class EmptyReq(_Req):
+    pass
+
+
+class ConfigReq(_Req):
+    set: dict[str, Any] | None = None
+
+
+REQUESTS: dict[str, type[_Req]] = {
+    "goto": GotoReq, "waypoints": WaypointsReq, "stop": EmptyReq, "resume": EmptyReq,
+    "estop": EmptyReq, "reset": EmptyReq, "status": EmptyReq, "config": ConfigReq,
+}
+assert set(REQUESTS) == set(VERBS)
+
+
+def parse_request(verb: str, payload: bytes, cfg: CommandsConfig) -> _Req:
+    """Validate one request; raises CommandError (bad_request / unknown_verb) only."""
+    if verb not in REQUESTS:
+        raise CommandError("unknown_verb", f"no command {verb!r}; known: {', '.join(VERBS)}",
+                           field="verb")
+    if len(payload) > cfg.max_payload_bytes:
+        raise CommandError("bad_request",
+                           f"payload of {len(payload)} bytes exceeds {cfg.max_payload_bytes}",
+                           field="payload")
+    if payload.strip():
+        try:
+            data = codec.loads(payload)
+        except codec.DecodeError as exc:
+            raise CommandError("bad_request", str(exc), field="payload") from exc
+    else:
+        data = {}
+    if not isinstance(data, dict):
+        raise CommandError("bad_request", "payload must be a JSON object", field="payload")
+    if verb == "waypoints":
+        pts = data.get("points")
+        # Count before validating: a huge list must cost nothing more than its length.
+        if isinstance(pts, list) and len(pts) > cfg.max_waypoints:
+            raise CommandError("bad_request",
+                               f"{len(pts)} waypoints exceed the limit of {cfg.max_waypoints}",
+                               field="points")
+    try:
+        req = REQUESTS[verb].model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        field = ".".join(str(p) for p in first["loc"]) or None
+        raise CommandError("bad_request", first["msg"], field=field) from exc
+    b = cfg.bounds_m
+    points = [req] if isinstance(req, GotoReq) else getattr(req, "points", [])
+    for i, p in enumerate(points):
+        for name in ("x_m", "y_m"):
+            if abs(getattr(p, name)) > b:
+                where = name if isinstance(req, GotoReq) else f"points.{i}.{name}"
+                raise CommandError("bad_request", f"outside ±{b} m", field=where)
+    return req
+
+
+# ---------------------------------------------------------------------------
+# Replies
+
+
+def jsonable(obj: Any) -> Any:
+    """`obj` with non-finite floats as None and tuples as lists, so it is valid JSON."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    return str(obj)
+
+
+def ok_reply(data: Any = None) -> bytes:
+    return codec.dumps({"ok": True, "data": jsonable(data)})
+
+
+def error_reply(code: str, message: str, field: str | None = None) -> bytes:
+    return codec.dumps({"ok": False, "error": {"code": code, "message": message[:500],
+                                               "field": field}})
+
+
+class TokenBucket:
+    """`rate` tokens per second up to `burst`; thread-safe; time from `now()`."""
+
+    def __init__(self, rate: float, burst: int, now: Callable[[], float] = time.monotonic):
+        self.rate = rate
+        self.burst = burst
+        self._now = now
+        self._tokens = float(burst)
+        self._last = now()
+        self._lock = threading.Lock()
+
+    def take(self) -> bool:
+        with self._lock:
+            t = self._now()
+            self._tokens = min(self.burst, self._tokens + (t - self._last) * self.rate)
+            self._last = t
+            if self._tokens >= 1.0:
+                self._tokens -= 1.0
+                return True
+            return False
+
+
+# ---------------------------------------------------------------------------
+# The server
+
+
+class CommandServer:
+    """Answer `cmd/*` queries for one robot on behalf of `target`, in `loop`."""
+
+    def __init__(self, session: zenoh.Session, robot_id: str, target: CommandTarget,
+                 cfg: CommandsConfig, loop: asyncio.AbstractEventLoop):
+        self.keys = RobotKeys(robot_id)
+        self._target = target
+        self._cfg = cfg
+        self._loop = loop
+        self._bucket = TokenBucket(cfg.rate_limit_hz, cfg.burst)
+        self._in_flight = 0
+        self._lock = threading.Lock()
+        self.counters: dict[str, int] = {"queries": 0, "ok": 0, "rejected": 0, "busy": 0,
+                                         "internal": 0}
+        try:
+            self._queryable = session.declare_queryable(self.keys.cmd_all, self._on_query)
+        except zenoh.ZError as exc:
+            raise CommandError("internal", f"cannot declare queryable: {exc}") from exc
+
+    def _count(self, name: str) -> None:
+        with self._lock:
+            self.counters[name] += 1
+
+    def _answer(self, query: zenoh.Query, payload: bytes) -> None:
+        try:
+            query.reply(query.key_expr, payload)
+        except zenoh.ZError as exc:  # the querier went away; nothing more to do
+            log.debug("reply not sent: %s", exc)
+        finally:
+            with contextlib.suppress(Exception):
+                query.drop()  # sends the final marker now instead of at garbage collection
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        """Zenoh's thread: cheap checks, then hand over. Never raises, never blocks."""
+        self._count("queries")
+        try:
+            verb = verb_of(str(query.key_expr)) or ""
+            if not self._bucket.take():
+                self._count("busy")
+                self._answer(query, error_reply("busy", "rate limit exceeded; retry later"))
+                return
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            try:
+                req = parse_request(verb, payload, self._cfg)
+            except CommandError as exc:
+                self._count("rejected")
+                self._answer(query, error_reply(exc.code, str(exc).split(": ", 1)[-1],
+                                                exc.field))
+                return
+            with self._lock:
+                if self._in_flight >= MAX_IN_FLIGHT:
+                    self.counters["busy"] += 1
+                    busy = True
+                else:
+                    self._in_flight += 1
+                    busy = False
+            if busy:
+                self._answer(query, error_reply("busy", "too many commands in flight"))
+                return
+            try:
+                self._loop.call_soon_threadsafe(self._execute, query, verb, req)
+            except RuntimeError:
+                with self._lock:
+                    self._in_flight -= 1
+                self._answer(query, error_reply("internal", "runtime is shutting down"))
+        except Exception as exc:  # last line of defence: a query always gets a reply
+            log.exception("command handler failed")
+            self._count("internal")
+            self._answer(query, error_reply("internal", f"{type(exc).__name__}: {exc}"))
+
+    def _execute(self, query: zenoh.Query, verb: str, req: _Req) -> None:
+        """The asyncio loop: run the command on the runtime and reply."""
+        try:
+            data = self.dispatch(verb, req)
+            self._count("ok")
+            reply = ok_reply(data)
+        except CommandError as exc:
+            self._count("rejected")
+            reply = error_reply(exc.code, str(exc).split(": ", 1)[-1], exc.field)
+        except ConfigError as exc:
+            self._count("rejected")
+            reply = error_reply("bad_request", str(exc), exc.field)
+        except VirgortError as exc:
+            self._count("internal")
+            reply = error_reply("internal", str(exc))
+        except Exception as exc:
+            log.exception("command %s failed", verb)
+            self._count("internal")
+            reply = error_reply("internal", f"{type(exc).__name__}: {exc}")
+        finally:
+            with self._lock:
+                self._in_flight -= 1
+        self._answer(query, reply)
+
+    def dispatch(self, verb: str, req: _Req) -> Any:
+        """Call the runtime for one validated request (on the loop); returns reply data."""
+        t = self._target
+        if verb in MOTION_VERBS and _estopped(t):
+            raise CommandError("estopped", "emergency stop is latched; send reset first")
+        if verb == "goto":
+            assert isinstance(req, GotoReq)
+            t.goto(req.x_m, req.y_m)
+            return {"accepted": "goto", "target": [req.x_m, req.y_m]}
+        if verb == "waypoints":
+            assert isinstance(req, WaypointsReq)
+            t.set_waypoints([(p.x_m, p.y_m) for p in req.points])
+            return {"accepted": "waypoints", "count": len(req.points)}
+        if verb in ("stop", "resume", "estop", "reset"):
+            getattr(t, verb)()
+            return {"accepted": verb}
+        if verb == "status":
+            return t.status()
+        if verb == "config":
+            assert isinstance(req, ConfigReq)
+            if req.set:
+                return t.set_params(req.set)
+            return t.get_params()
+        raise CommandError("unknown_verb", f"no command {verb!r}")
+
+    def close(self) -> None:
+        with contextlib.suppress(zenoh.ZError):
+            self._queryable.undeclare()
+
+
+def _estopped(target: CommandTarget) -> bool:
+    return bool(target.status().get("estop"))
+
+
+# ---------------------------------------------------------------------------
+# Status and events publication
+
+
+class RuntimePublisher:
+    """Publishes runtime/status at a fixed rate and each runtime event as it happens."""
+
+    def __init__(self, session: zenoh.Session, robot_id: str, target: CommandTarget,
+                 loop: asyncio.AbstractEventLoop):
+        self.keys = RobotKeys(robot_id)
+        self._target = target
+        self._loop = loop
+        self._status_seq = 0
+        self._event_seq = 0
+        self._pub_status = session.declare_publisher(self.keys.runtime_status)
+        self._pub_events = session.declare_publisher(self.keys.events)
+
+    def publish_event(self, event: dict) -> None:
+        """Publish one event (callable from the loop; events are rare and small)."""
+        self._event_seq += 1
+        kind = str(event.get("kind") or event.get("type") or "event")
+        try:
+            self._pub_events.put(codec.encode_event(time.monotonic(), self._event_seq, kind,
+                                                    jsonable(event)))
+        except (zenoh.ZError, VirgortError) as exc:
+            log.warning("event not published: %s", exc)
+
+    def publish_status(self) -> None:
+        self._status_seq += 1
+        body = jsonable(self._target.status())
+        try:
+            self._pub_status.put(codec.encode_record(time.monotonic(), self._status_seq, body))
+        except (zenoh.ZError, VirgortError) as exc:
+            log.warning("status not published: %s", exc)
+
+    async def run(self, hz: float) -> None:
+        period = 1.0 / hz
+        next_t = time.monotonic()
+        while True:
+            self.publish_status()
+            next_t += period
+            await asyncio.sleep(max(0.0, next_t - time.monotonic()))
+
+    def close(self) -> None:
+        for p in (self._pub_status, self._pub_events):
+            with contextlib.suppress(zenoh.ZError):
+                p.undeclare()
+
+
+def parse_reply(payload: bytes) -> dict:
+    """A command reply as a dict with `ok`; raises CommandError if it is not one."""
+    try:
+        data = json.loads(payload.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise CommandError("internal", f"reply is not JSON: {exc}") from exc
+    if not isinstance(data, dict) or not isinstance(data.get("ok"), bool):
+        raise CommandError("internal", "reply has no boolean 'ok'")
+    return data
