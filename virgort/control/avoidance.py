@@ -295,11 +295,12 @@ def step(
         cur = go(cur, _enter(cur, Mode.DETOUR, t), "turned")
 
     # DETOUR: pure pursuit toward P_I until reached or timed out.
-    assert cur.mode is Mode.DETOUR and cur.intermediate is not None
+    p_i = cur.intermediate
+    assert cur.mode is Mode.DETOUR and p_i is not None
     if t - cur.since >= params.detour_timeout:
         cur = go(cur, _clear(Mode.TRACKING, t), "detour timeout")
         return _track(cur, t, pose, goal, params, final, events)
-    out = pursue(pose, cur.intermediate, params.pursuit, final=False)
+    out = pursue(pose, p_i, params.pursuit, final=False)
     if out.reached:
         cur = go(cur, _clear(Mode.TRACKING, t), "intermediate reached")
         return _track(cur, t, pose, goal, params, final, events)
