@@ -295,12 +295,12 @@ def step(
         cur = go(cur, _enter(cur, Mode.DETOUR, t), "turned")
 
     # DETOUR: pure pursuit toward P_I until reached or timed out.
-    p_i = cur.intermediate
-    assert cur.mode is Mode.DETOUR and p_i is not None
+    via = cur.intermediate
+    assert cur.mode is Mode.DETOUR and via is not None
     if t - cur.since >= params.detour_timeout:
         cur = go(cur, _clear(Mode.TRACKING, t), "detour timeout")
         return _track(cur, t, pose, goal, params, final, events)
-    out = pursue(pose, p_i, params.pursuit, final=False)
+    out = pursue(pose, via, params.pursuit, final=False)
     if out.reached:
         cur = go(cur, _clear(Mode.TRACKING, t), "intermediate reached")
         return _track(cur, t, pose, goal, params, final, events)
