@@ -52,10 +52,13 @@ def distance_from_magnitude(mag_T: float, k: float, n: float) -> float:
 
 
 def locate(dB: ArrayLike, k: float, n: float) -> tuple[float, float]:
-    """(x, y) in m, body frame, of the obstacle's nearest surface point from ΔB (T)."""
+    """(x, y) in m, body frame, of the obstacle's nearest surface point from ΔB (T).
+
+    The distance comes from the horizontal magnitude |(ΔBx, ΔBy)| (ΔBz is zero for the
+    ideal assembly and only noise otherwise), the bearing from eq. (2).
+    """
     b = np.asarray(dB, dtype=float)
-    d = distance_from_magnitude(float(np.hypot(b[0], b[1])) if b.shape[0] == 2 else
-                                float(np.linalg.norm(b)), k, n)
+    d = distance_from_magnitude(math.hypot(float(b[0]), float(b[1])), k, n)
     a = approach_angle(b)
     return d * math.cos(a), d * math.sin(a)
 
