@@ -62,6 +62,10 @@ class MagnetsConfig(Section):
     misalignment_deg: float = Field(
         0.0, ge=0, le=20, description="Tilt of the top magnet's axis (imperfection), deg."
     )
+    misalignment_azimuth_deg: float = Field(
+        0.0, ge=-180, le=180,
+        description="Bearing toward which the tilted top magnet's axis leans, deg.",
+    )
     sensor_offset_m: tuple[float, float, float] = Field(
         (0.0, 0.0, 0.0), description="Magnetometer position error from the midpoint, m."
     )
