@@ -6,6 +6,7 @@ Obstacles (`obstacles.py`) and the design sweep read its precomputed geometry.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,8 +69,8 @@ class SensorAssembly:
             magnet=get_magnet(cfg.magnet, catalog),
             separation_m=cfg.separation_m,
             br_T=cfg.br_T,
-            misalignment_rad=np.radians(cfg.misalignment_deg),
-            misalignment_azimuth_rad=np.radians(getattr(cfg, "misalignment_azimuth_deg", 0.0)),
+            misalignment_rad=math.radians(cfg.misalignment_deg),
+            misalignment_azimuth_rad=math.radians(cfg.misalignment_azimuth_deg),
             sensor_offset_m=tuple(cfg.sensor_offset_m),
         )
 
