@@ -338,8 +338,8 @@ class FrameDecoder:
         self._last_seq: int | None = None
 
     def resync(self) -> None:
-        """After (re)opening a port: drop the partial frame we joined in the middle of,
-        without counting it, and forget the sender's sequence."""
+        """After (re)opening a port: a bad first fragment is the tail of a frame we
+        joined halfway, so drop it without counting; forget the sender's sequence."""
         self._buf.clear()
         self._overflow = False
         self._skip_first = True
@@ -363,12 +363,10 @@ class FrameDecoder:
             self._buf.clear()
             self._overflow = False
             start = end + 1
-            if self._skip_first:
-                self._skip_first = False
-                continue
             if not fragment and not overflow:
                 continue  # back-to-back delimiters are idle fill, not errors
-            frame = self._check(fragment, overflow)
+            quiet, self._skip_first = self._skip_first, False
+            frame = self._check(fragment, overflow, quiet=quiet)
             if frame is not None:
                 out.append(frame)
 
@@ -382,13 +380,14 @@ class FrameDecoder:
             return
         self._buf += chunk
 
-    def _check(self, fragment: bytes, overflow: bool) -> Frame | None:
+    def _check(self, fragment: bytes, overflow: bool, *, quiet: bool) -> Frame | None:
         try:
             if overflow:
                 raise FrameError("no delimiter within the longest frame", kind="framing")
             frame = decode_fragment(fragment)
         except FrameError as exc:
-            self._count(exc)
+            if not quiet:  # the tail of a frame we joined halfway is not an error
+                self._count(exc)
             return None
         self._track(frame)
         self.stats.frames += 1
