@@ -1,0 +1,403 @@
+"""`virgort sim`, `virgort run`, `virgort cmd`, `virgort router`: the processes that talk
+Zenoh. Each opens its session through `virgort.transport.session`, so with no flags they
+find each other on one machine with every packet on loopback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import logging
+import math
+import signal
+import sys
+import time
+from typing import Any
+
+from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, config_from_args
+from virgort.config import VirgoConfig, with_overrides
+from virgort.errors import CommandError, ConfigError, VirgortError
+from virgort.transport import client
+from virgort.transport.session import add_session_args, open_session, zenoh_config_from_args
+
+log = logging.getLogger("virgort.net")
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("sim", parents=parents, help="simulated plant(s) served over Zenoh",
+                       description="Run a simulated world in real time and serve each robot's "
+                       "plant keys (sensor/mag, state/pose, plant/status, drive/wheels).")
+    p.add_argument("--robot", action="append", default=None, metavar="ID",
+                   help="robot id to simulate (repeatable; default: config robot_id)")
+    p.add_argument("--scenario", metavar="FILE", help="scenario TOML (robots and obstacles)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop after this many seconds (default: run until signalled)")
+    add_session_args(p)
+    p.set_defaults(func=cmd_sim)
+
+    p = sub.add_parser("run", parents=parents, help="the runtime daemon for one robot",
+                       description="Run the four control tasks against the robot's plant "
+                       "over Zenoh and answer remote commands under virgo/<robot>/cmd/*.")
+    p.add_argument("--robot", metavar="ID", help="robot id (default: config robot_id)")
+    add_session_args(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("cmd", parents=parents, help="send a remote command to a runtime",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Send one remote command and print the reply.",
+                       epilog="verbs:\n"
+                       "  goto X Y                 go to (X, Y) in metres\n"
+                       "  waypoints X1 Y1 X2 Y2 …  follow these waypoints\n"
+                       "  stop | resume | estop | reset | status\n"
+                       "  config [KEY=VALUE …]     show or change run-time parameters\n"
+                       "  wait-idle [--timeout S]  wait for the mission to end\n"
+                       "                           (exit 0 reached, 1 not, 2 timeout/error)\n"
+                       "  call VERB --payload TEXT send TEXT unchanged, print the raw reply")
+    p.add_argument("--robot", metavar="ID", help="robot id (default: config robot_id)")
+    p.add_argument("--json", action="store_true", help="print the reply as JSON")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="reply timeout (wait-idle: mission timeout, default 60 s)")
+    p.add_argument("--payload", default=None, metavar="TEXT", help="payload for `call`")
+    p.add_argument("verb", help="command verb (see below)")
+    p.add_argument("args", nargs="*", help="verb arguments")
+    add_session_args(p)
+    p.set_defaults(func=cmd_cmd)
+
+    p = sub.add_parser("router", parents=parents, help="run a Zenoh router (loopback)",
+                       description="A Zenoh router for clients; listens on --listen "
+                       "(default: the discovery endpoint, tcp/127.0.0.1:7447).")
+    add_session_args(p)
+    p.set_defaults(func=cmd_router)
+
+
+# ---------------------------------------------------------------------------
+# helpers
+
+
+def _robot_cfg(args: argparse.Namespace, robot: str | None) -> VirgoConfig:
+    cfg = config_from_args(args)
+    if robot:
+        cfg = with_overrides(cfg, {"robot_id": robot})
+    return cfg
+
+
+def _run_loop(main: Any) -> Any:
+    from virgort.runtime.clock import run_real
+
+    return run_real(main)
+
+
+def _install_stop(loop: asyncio.AbstractEventLoop, on_stop: Any) -> None:
+    for sig in STOP_SIGNALS:
+        loop.add_signal_handler(sig, on_stop)
+
+
+# ---------------------------------------------------------------------------
+# sim
+
+
+def _build_world(cfg: VirgoConfig, robots: list[str] | None, scenario: str | None) -> Any:
+    from virgort.sim.world import SimWorld
+
+    if scenario:
+        try:
+            from virgort.sim import scenario as scen  # written alongside the sim
+        except ImportError as exc:
+            raise ConfigError("scenario loading is not available in this build",
+                              source=scenario) from exc
+        sc = scen.load_scenario(scenario)
+        world = scen.build_world(sc, cfg) if hasattr(scen, "build_world") else sc.world(cfg)
+        if robots:
+            missing = [r for r in robots if r not in world.robots]
+            for i, rid in enumerate(missing):
+                world.add_robot(rid, 0.0, 0.15 * (i + 1), 0.0)
+        return world
+    world = SimWorld(cfg)
+    for i, rid in enumerate(robots or [cfg.robot_id]):
+        # Side by side, 15 cm apart: far enough not to touch, near enough to sense.
+        world.add_robot(rid, 0.0, 0.15 * i, 0.0)
+    return world
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    cfg = config_from_args(args)
+    zc = zenoh_config_from_args(cfg.zenoh, args)
+    world = _build_world(cfg, args.robot, args.scenario)
+    robots = [rid for rid, r in world.robots.items() if not r.parked]
+    return int(_run_loop(_sim_main(cfg, zc, world, robots, args.duration)) or 0)
+
+
+async def _sim_main(cfg: VirgoConfig, zc: Any, world: Any, robots: list[str],
+                    duration: float | None) -> int:
+    from virgort.runtime.clock import MonotonicClock
+    from virgort.sim.plant import run_world
+    from virgort.transport.plant_server import PlantServer
+
+    loop = asyncio.get_running_loop()
+    clock = MonotonicClock()
+    stop = asyncio.Event()
+    _install_stop(loop, stop.set)
+    session = open_session(zc)
+    servers: list[PlantServer] = []
+    try:
+        for rid in robots:
+            server = PlantServer(session, rid)
+            servers.append(server)
+            world.subscribe(rid, on_mag=lambda _r, s, sv=server: sv.publish_mag(s),
+                            on_pose=lambda _r, s, sv=server: sv.publish_pose(s),
+                            on_status=lambda _r, s, sv=server: sv.publish_status(s))
+
+            def on_wheels(cmd: Any, rid: str = rid) -> None:
+                world.command(rid, cmd.left, cmd.right, now=clock.now())
+
+            server.on_wheels(on_wheels, loop=loop)
+        log.warning("sim: serving %s", ", ".join(robots))
+        sys.stderr.write(f"virgort sim: serving {', '.join(robots)}\n")
+        sys.stderr.flush()
+        world_task = asyncio.create_task(run_world(world, clock), name="world")
+        waits = [asyncio.create_task(stop.wait(), name="stop")]
+        if duration is not None:
+            waits.append(asyncio.create_task(asyncio.sleep(duration), name="duration"))
+        done, _pending = await asyncio.wait([world_task, *waits],
+                                           return_when=asyncio.FIRST_COMPLETED)
+        for t in (world_task, *waits):
+            t.cancel()
+        for t in (world_task, *waits):
+            with contextlib.suppress(asyncio.CancelledError):
+                await t
+        if world_task in done and world_task.exception() is not None:
+            raise world_task.exception()
+        summary = world.summary()
+        sys.stderr.write("virgort sim: " + json.dumps(summary, default=str) + "\n")
+        return EXIT_OK
+    finally:
+        for s in servers:
+            s.close()
+        session.close()
+
+
+# ---------------------------------------------------------------------------
+# run
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    cfg = _robot_cfg(args, args.robot)
+    zc = zenoh_config_from_args(cfg.zenoh, args)
+    return int(_run_loop(_run_main(cfg, zc)) or 0)
+
+
+async def _run_main(cfg: VirgoConfig, zc: Any) -> int:
+    from virgort.runtime.clock import MonotonicClock
+    from virgort.runtime.runtime import Runtime
+    from virgort.transport.commands import CommandServer, RuntimePublisher
+    from virgort.transport.zenoh_plant import ZenohPlant
+
+    loop = asyncio.get_running_loop()
+    rid = cfg.robot_id
+    session = open_session(zc)
+    plant = server = pub = None
+    try:
+        runtime_box: list[Any] = []
+
+        def on_link(alive: bool) -> None:
+            if pub is not None:
+                pub.publish_event({"type": "plant_link", "alive": alive,
+                                   "reason": None if alive else "plant liveliness lost"})
+            log.warning("plant %s: %s", rid, "alive" if alive else "GONE (liveliness lost)")
+
+        plant = ZenohPlant(session, rid, on_link_change=on_link)
+        runtime = Runtime(cfg, plant, MonotonicClock())
+        runtime_box.append(runtime)
+        pub = RuntimePublisher(session, rid, runtime, loop)
+        runtime.add_event_listener(pub.publish_event)
+        server = CommandServer(session, rid, runtime, cfg.commands, loop)
+
+        def on_signal() -> None:
+            log.warning("run: stop signal; stopping the wheels and exiting")
+            runtime.shutdown()
+
+        _install_stop(loop, on_signal)
+        sys.stderr.write(f"virgort run: robot {rid} up\n")
+        sys.stderr.flush()
+        status_task = asyncio.create_task(pub.run(cfg.commands.status_hz), name="status")
+        try:
+            await runtime.run()
+        finally:
+            status_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await status_task
+            pub.publish_status()  # the last word: wheels at zero, running false
+        return EXIT_OK
+    finally:
+        for e in (server, pub, plant):
+            if e is not None:
+                e.close()
+        session.close()
+
+
+# ---------------------------------------------------------------------------
+# cmd
+
+
+def _floats(args: list[str], what: str) -> list[float]:
+    try:
+        vals = [float(a) for a in args]
+    except ValueError as exc:
+        raise CommandError("bad_request", f"{what}: numbers expected, got {args}") from exc
+    if not all(math.isfinite(v) for v in vals):
+        raise CommandError("bad_request", f"{what}: finite numbers expected")
+    return vals
+
+
+def _request(verb: str, rest: list[str]) -> tuple[str, Any]:
+    """CLI words → (verb, JSON body)."""
+    if verb == "goto":
+        if len(rest) != 2:
+            raise CommandError("bad_request", "usage: goto X Y (metres)")
+        x, y = _floats(rest, "goto")
+        return verb, {"x_m": x, "y_m": y}
+    if verb == "waypoints":
+        vals = _floats(rest, "waypoints")
+        if not vals or len(vals) % 2:
+            raise CommandError("bad_request", "usage: waypoints X1 Y1 [X2 Y2 ...] (metres)")
+        return verb, {"points": [{"x_m": vals[i], "y_m": vals[i + 1]}
+                                 for i in range(0, len(vals), 2)]}
+    if verb == "config":
+        if not rest:
+            return verb, {}
+        changes: dict[str, Any] = {}
+        for word in rest:
+            if "=" not in word:
+                raise CommandError("bad_request", f"config: KEY=VALUE expected, got {word!r}")
+            k, v = word.split("=", 1)
+            try:
+                changes[k] = json.loads(v)
+            except ValueError:
+                changes[k] = v
+        return verb, {"set": changes}
+    if rest:
+        raise CommandError("bad_request", f"{verb} takes no arguments")
+    return verb, None
+
+
+def _call_retrying(session: Any, rid: str, verb: str, body: Any, raw: bytes | None,
+                   timeout_s: float) -> dict:
+    """One command; while nobody answers yet (routes still forming just after the session
+    opened), ask again until `timeout_s`. An empty answer means it was not delivered."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        left = deadline - time.monotonic()
+        try:
+            return client.call(session, rid, verb, body, raw=raw, timeout_s=max(0.2, left))
+        except CommandError:
+            if time.monotonic() + 0.1 >= deadline:
+                raise
+            time.sleep(0.1)
+
+
+def _print_reply(reply: dict, as_json: bool) -> None:
+    if as_json:
+        json.dump(reply, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    elif reply.get("ok"):
+        data = reply.get("data")
+        sys.stdout.write(("ok" if data is None else json.dumps(data, indent=2)) + "\n")
+    else:
+        err = reply.get("error") or {}
+        field = f" [{err.get('field')}]" if err.get("field") else ""
+        sys.stdout.write(f"error {err.get('code')}{field}: {err.get('message')}\n")
+
+
+def cmd_cmd(args: argparse.Namespace) -> int:
+    cfg = _robot_cfg(args, args.robot)
+    zc = zenoh_config_from_args(cfg.zenoh, args)
+    rid = cfg.robot_id
+    timeout_s = cfg.commands.reply_timeout_s
+    try:
+        if args.verb == "call":
+            if len(args.args) != 1:
+                raise CommandError("bad_request", "usage: call VERB --payload TEXT")
+            raw = (args.payload or "").encode()
+            with open_session(zc) as session:
+                reply = _call_retrying(session, rid, args.args[0], None, raw,
+                                       args.timeout or timeout_s)
+            sys.stdout.write(json.dumps(reply, separators=(",", ":")) + "\n")
+            return EXIT_OK if reply.get("ok") else EXIT_USAGE
+        if args.verb == "wait-idle":
+            with open_session(zc) as session:
+                return _wait_idle(session, rid, args.timeout or 60.0, timeout_s, args.json)
+        verb, body = _request(args.verb, args.args)
+        with open_session(zc) as session:
+            reply = _call_retrying(session, rid, verb, body, None, args.timeout or timeout_s)
+    except CommandError as exc:
+        sys.stderr.write(f"virgort cmd: {exc}\n")
+        return EXIT_USAGE
+    _print_reply(reply, args.json)
+    return EXIT_OK if reply.get("ok") else EXIT_USAGE
+
+
+def _wait_idle(session: Any, rid: str, timeout: float, reply_timeout: float,
+               as_json: bool) -> int:
+    """Poll status until the mission is no longer active: 0 reached, 1 not, 2 timeout."""
+    deadline = time.monotonic() + timeout
+    status: dict = {}
+    while time.monotonic() < deadline:
+        try:
+            reply = _call_retrying(session, rid, "status", None, None,
+                                   min(reply_timeout, max(0.2, deadline - time.monotonic())))
+        except CommandError as exc:
+            sys.stderr.write(f"virgort cmd: {exc}\n")
+            return EXIT_USAGE
+        if not reply.get("ok"):
+            if (reply.get("error") or {}).get("code") == "busy":
+                time.sleep(0.2)
+                continue
+            _print_reply(reply, as_json)
+            return EXIT_USAGE
+        status = reply.get("data") or {}
+        state = (status.get("mission") or {}).get("state")
+        if state != "active":
+            out = {"state": state, "pose": status.get("pose"),
+                   "safe_stop": status.get("safe_stop"), "estop": status.get("estop")}
+            sys.stdout.write(json.dumps(out, indent=2 if as_json else None) + "\n")
+            return EXIT_OK if state == "reached" else EXIT_FAIL
+        time.sleep(0.2)
+    sys.stderr.write(f"virgort cmd: wait-idle: mission still active after {timeout:.0f} s\n")
+    return EXIT_USAGE
+
+
+# ---------------------------------------------------------------------------
+# router
+
+
+def cmd_router(args: argparse.Namespace) -> int:
+    cfg = config_from_args(args)
+    zc = zenoh_config_from_args(cfg.zenoh, args)
+    changes: dict[str, Any] = {"mode": "router"}
+    if not zc.listen and not zc.config_file:
+        changes["listen"] = (zc.discovery_endpoint,)
+    zc = zc.model_copy(update=changes)
+    return int(_run_loop(_router_main(zc)) or 0)
+
+
+async def _router_main(zc: Any) -> int:
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    _install_stop(loop, stop.set)
+    try:
+        session = open_session(zc)
+    except VirgortError as exc:
+        sys.stderr.write(f"virgort router: {exc}\n")
+        return EXIT_USAGE
+    try:
+        where = ", ".join(zc.listen) if zc.listen else "(from config file)"
+        sys.stderr.write(f"virgort router: listening on {where}\n")
+        sys.stderr.flush()
+        await stop.wait()
+        return EXIT_OK
+    finally:
+        session.close()
