@@ -1,0 +1,525 @@
+"""The runtime: four tasks at their own rates under one supervisor (paper Fig. 8).
+
+- sensing      — each magnetometer sample → detector → on a new obstacle, the
+                 avoidance interrupt and the stop go out at once, from here;
+- commander    — the mission (waypoint list) and remote commands → the current goal;
+- controller   — pose + goal + avoidance state → wheel targets (pure pursuit, protocol);
+- drivetrain   — wheel targets → acceleration/deceleration limits → the plant.
+
+The tasks share state only through typed channels and have no order between them. The
+avoidance state is a latest-value channel that the sensing path and the controller
+both update, each with one synchronous pure transition (no await in between), so an
+update is never interleaved. Every input has a maximum age; a stale one brings a
+controlled stop. Every way out of `run()` leaves the wheels commanded to zero.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from virgort.config import VirgoConfig, with_overrides
+from virgort.control import avoidance as av
+from virgort.control.kinematics import slew
+from virgort.detector import Detector
+from virgort.errors import ConfigError
+from virgort.messages import Detection, WheelCommand
+from virgort.runtime.channels import Fifo, Latest
+from virgort.runtime.clock import Clock
+from virgort.runtime.plant import Plant, PlantPorts
+from virgort.runtime.stats import LoopStats
+
+log = logging.getLogger("virgort.runtime")
+
+# Parameters a remote operator may change while the robot runs.
+RUNTIME_PARAMS = (
+    "controller.cruise_speed_mps",
+    "controller.lookahead_max_m",
+    "controller.waypoint_zone_m",
+    "avoidance.enabled",
+    "avoidance.stability_speed_mps",
+    "avoidance.brake_decel_mps2",
+    "avoidance.detour_m",
+    "detector.threshold_ut",
+    "detector.release_ut",
+)
+
+
+@dataclass(frozen=True, slots=True)
+class Goal:
+    """What the commander asks the controller to reach."""
+
+    x: float
+    y: float
+    index: int
+    final: bool
+    mission: int
+
+
+@dataclass(frozen=True, slots=True)
+class MissionCommand:
+    verb: str  # goto | waypoints | stop | resume | reset
+    points: tuple[tuple[float, float], ...] = ()
+
+
+class _Shutdown(Exception):
+    """Raised inside the task group to end it on request."""
+
+
+class Runtime:
+    """The four tasks and their shared state for one robot."""
+
+    def __init__(self, cfg: VirgoConfig, plant: Plant, clock: Clock) -> None:
+        self.cfg = cfg
+        self.plant = plant
+        self.clock = clock
+        self.ports = PlantPorts.create(clock)
+        # Channels between the tasks.
+        self.detection: Latest[Detection] = Latest("detection", clock)
+        self.avoid: Latest[av.AvoidState] = Latest("avoid_state", clock)
+        self.goal: Latest[Goal | None] = Latest("goal", clock)
+        self.wheels: Latest[av.WheelTarget] = Latest("wheel_target", clock)
+        self.commands: Fifo[MissionCommand] = Fifo("commands", clock, maxsize=32)
+        self.avoid.send(av.AvoidState())
+        self.stats = {
+            "sensing": LoopStats("sensing", cfg.rates.sensing_hz),
+            "commander": LoopStats("commander", cfg.rates.commander_hz),
+            "controller": LoopStats("controller", cfg.rates.controller_hz),
+            "drivetrain": LoopStats("drivetrain", cfg.rates.drivetrain_hz),
+        }
+        self._apply_params(cfg)
+        self.detector = Detector(cfg.detector)
+        # Mission (owned by the commander task).
+        self._mission: list[tuple[float, float]] = []
+        self._mission_id = 0
+        self._index = 0
+        self.mission_state = "idle"  # idle | active | reached | failed
+        self._paused = False
+        self._estop = False
+        # Safety.
+        self._stale: dict[str, bool] = {}
+        self.safe_stop: str | None = None
+        self._fresh_since: float | None = None
+        self._started_at: float | None = None
+        # Drivetrain state.
+        self._cmd_left = 0.0
+        self._cmd_right = 0.0
+        self._cmd_seq = 0
+        self._hold_until_seq = 0
+        self._held: av.WheelTarget | None = None
+        self._last_drive_t: float | None = None
+        self._flagged = False
+        # Observability.
+        self.events: deque[dict[str, Any]] = deque(maxlen=512)
+        self.avoidance_events: list[dict[str, Any]] = []
+        self.detections: list[dict[str, Any]] = []
+        self._listeners: list[Callable[[dict[str, Any]], None]] = []
+        self._shutdown = asyncio.Event()
+        self.running = False
+
+    # ------------------------------------------------------------------ lifetime
+
+    async def run(self) -> None:
+        """Run every task until `shutdown()` or cancellation; the wheels end at zero."""
+        self.running = True
+        self._started_at = self.clock.now()
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tg.create_task(self.plant.run(self.ports), name="plant")
+                tg.create_task(self._sensing(), name="sensing")
+                tg.create_task(self._periodic("commander", self._commander_tick), name="commander")
+                tg.create_task(
+                    self._periodic("controller", self._controller_tick), name="controller"
+                )
+                tg.create_task(
+                    self._periodic("drivetrain", self._drivetrain_tick), name="drivetrain"
+                )
+                tg.create_task(self._watch_shutdown(), name="shutdown")
+        except* _Shutdown:
+            pass
+        finally:
+            self.running = False
+            self._stop_wheels_now("shutdown")
+
+    def shutdown(self) -> None:
+        self._shutdown.set()
+
+    async def _watch_shutdown(self) -> None:
+        await self._shutdown.wait()
+        raise _Shutdown
+
+    def _stop_wheels_now(self, reason: str) -> None:
+        self._cmd_left = self._cmd_right = 0.0
+        self._cmd_seq += 1
+        try:
+            self.plant.command_wheels(WheelCommand(self.clock.now(), self._cmd_seq, 0.0, 0.0, reason))
+        except Exception:  # the last word must not hide the error that brought us here
+            log.exception("could not command the final stop")
+
+    # ------------------------------------------------------------------ commands
+
+    def goto(self, x: float, y: float) -> None:
+        self.commands.send_nowait(MissionCommand("waypoints", ((x, y),)))
+
+    def set_waypoints(self, points: list[tuple[float, float]]) -> None:
+        self.commands.send_nowait(MissionCommand("waypoints", tuple(points)))
+
+    def stop(self) -> None:
+        self._paused = True
+        self._emit({"type": "stop", "reason": "command"})
+
+    def resume(self) -> None:
+        self._paused = False
+        self._emit({"type": "resume"})
+
+    def estop(self) -> None:
+        """Latched emergency stop: the wheels go to zero now, from the caller's context."""
+        self._estop = True
+        self._preempt(av.WheelTarget(0.0, 0.0, self.p.max_decel, "estop"))
+        self._emit({"type": "estop"})
+
+    def reset(self) -> None:
+        self._estop = False
+        self._paused = False
+        self.safe_stop = None
+        self._emit({"type": "reset"})
+
+    def get_params(self) -> dict[str, Any]:
+        out = {}
+        for key in RUNTIME_PARAMS:
+            section, name = key.split(".")
+            out[key] = getattr(getattr(self.cfg, section), name)
+        return out
+
+    def set_params(self, changes: dict[str, Any]) -> dict[str, Any]:
+        bad = [k for k in changes if k not in RUNTIME_PARAMS]
+        if bad:
+            raise ConfigError(
+                f"not changeable at run time (allowed: {', '.join(RUNTIME_PARAMS)})",
+                source="config set", field=bad[0],
+            )
+        nested: dict[str, dict[str, Any]] = {}
+        for key, value in changes.items():
+            section, name = key.split(".")
+            nested.setdefault(section, {})[name] = value
+        cfg = with_overrides(self.cfg, nested)  # raises ConfigError naming the field
+        self.cfg = cfg
+        self._apply_params(cfg)
+        if any(k.startswith("detector.") for k in changes):
+            self.detector = Detector(cfg.detector)  # re-warms its reference window
+        self._emit({"type": "config", "changes": changes})
+        return self.get_params()
+
+    def add_event_listener(self, fn: Callable[[dict[str, Any]], None]) -> None:
+        self._listeners.append(fn)
+
+    def _apply_params(self, cfg: VirgoConfig) -> None:
+        self.p = av.AvoidParams.from_config(cfg)
+
+    # ------------------------------------------------------------------ status
+
+    def status(self) -> dict[str, Any]:
+        pose = self.ports.pose.peek()
+        state = self.avoid.peek()
+        goal = self.goal.peek()
+        plant = self.ports.status.peek()
+        return {
+            "robot": self.cfg.robot_id,
+            "t": self.clock.now(),
+            "running": self.running,
+            "mode": state.value.mode.value if state else "idle",
+            "mission": {
+                "state": self.mission_state,
+                "id": self._mission_id,
+                "index": self._index,
+                "waypoints": len(self._mission),
+                "goal": None if goal is None or goal.value is None else [goal.value.x, goal.value.y],
+            },
+            "paused": self._paused,
+            "estop": self._estop,
+            "safe_stop": self.safe_stop,
+            "stale": sorted(k for k, v in self._stale.items() if v),
+            "pose": None if pose is None else {
+                "x_m": pose.value.x, "y_m": pose.value.y,
+                "yaw_deg": math.degrees(pose.value.yaw), "v_mps": pose.value.v,
+                "age_s": self.ports.pose.age(),
+            },
+            "wheels": {"left_mps": self._cmd_left, "right_mps": self._cmd_right},
+            "obstacle_flag": self._flagged,
+            "avoidance_events": len(self.avoidance_events),
+            "link_ok": self.plant.link_ok(),
+            "plant": None if plant is None else {
+                "tumbled": plant.value.tumbled, "contact": plant.value.contact,
+                "watchdog_stopped": plant.value.watchdog_stopped,
+                "faults": list(plant.value.faults), "counters": dict(plant.value.counters),
+            },
+            "tasks": {k: s.summary().as_dict() for k, s in self.stats.items()},
+            "channels": {
+                c.name: asdict(c.statistics())
+                for c in (self.ports.mag, self.ports.pose, self.detection, self.avoid,
+                          self.goal, self.wheels, self.commands)
+            },
+        }
+
+    def _emit(self, event: dict[str, Any]) -> None:
+        event = {"t_s": round(self.clock.now(), 4), **event}
+        self.events.append(event)
+        for fn in self._listeners:
+            try:
+                fn(event)
+            except Exception:  # a faulty listener must not stop the robot's control
+                log.exception("event listener failed")
+
+    # ------------------------------------------------------------------ loops
+
+    async def _periodic(self, name: str, body: Callable[[float], None]) -> None:
+        """Run `body` on absolute deadlines; a late cycle skips missed ones, never bursts."""
+        stats = self.stats[name]
+        period = stats.period
+        next_t = self.clock.now()
+        while True:
+            next_t += period
+            await self.clock.sleep_until(next_t)
+            now = self.clock.now()
+            late = now - next_t
+            if late > period:
+                next_t += math.floor(late / period) * period
+            w0 = time.perf_counter()
+            body(now)
+            stats.record(late, time.perf_counter() - w0)
+
+    # -- sensing: paced by the magnetometer's own data rate
+
+    async def _sensing(self) -> None:
+        stats = self.stats["sensing"]
+        max_age = self.cfg.safety.sensor_max_age_s
+        last_seq = 0
+        last_t: float | None = None
+        while True:
+            try:
+                # asyncio.timeout, not wait_for: 3.11's wait_for can swallow a cancel.
+                async with asyncio.timeout(max_age):
+                    item = await self.ports.mag.wait_newer(last_seq)
+            except TimeoutError:
+                self._set_stale("sensor", True)
+                continue
+            w0 = time.perf_counter()
+            now = self.clock.now()
+            if last_t is not None:
+                stats.record(max(0.0, (now - last_t) - stats.period), 0.0)
+            last_t = now
+            last_seq = item.seq
+            self._set_stale("sensor", False)
+            det = self.detector.update(item.value)
+            self.detection.send(det)
+            rising = det.flagged and not self._flagged
+            self._flagged = det.flagged
+            if rising:
+                self._on_obstacle(now, det)
+            if stats.cycles:
+                stats._exec[(stats.cycles - 1) % stats._cap] = time.perf_counter() - w0
+
+    def _on_obstacle(self, now: float, det: Detection) -> None:
+        pose_item = self.ports.pose.peek()
+        self.detections.append({
+            "t_s": round(now, 4), "alpha_deg": round(math.degrees(det.alpha), 2),
+            "magnitude_ut": round(det.magnitude * 1e6, 2),
+            "distance_cm": None if det.distance is None else round(det.distance * 100, 2),
+            "x_m": None if pose_item is None else pose_item.value.x,
+            "y_m": None if pose_item is None else pose_item.value.y,
+        })
+        if pose_item is None or self._estop:
+            return
+        state = self.avoid.peek()
+        assert state is not None
+        new, out, ev = av.on_detection(state.value, now, pose_item.value, det.alpha, self.p)
+        if out is None:
+            return
+        self.avoid.send(new)
+        self._preempt(out)  # the stop goes out now, not at the controller's next tick
+        if ev is not None:
+            self._record_transition(ev)
+            record = {
+                "t_s": round(now, 4),
+                "alpha_deg": round(math.degrees(det.alpha), 2),
+                "turn": ev.turn,
+                "speed_at_detection_mps": round(ev.speed_at_detection_mps or 0.0, 4),
+                "braked": bool(ev.braked),
+                "x_m": round(pose_item.value.x, 4),
+                "y_m": round(pose_item.value.y, 4),
+                "intermediate": None,
+            }
+            self.avoidance_events.append(record)
+
+    def _record_transition(self, ev: av.Transition) -> None:
+        if ev.to_mode is av.Mode.TURNING and ev.intermediate and self.avoidance_events:
+            self.avoidance_events[-1]["intermediate"] = [round(c, 4) for c in ev.intermediate]
+        self._emit({
+            "type": "transition", "from": ev.from_mode.value, "to": ev.to_mode.value,
+            "reason": ev.reason, "alpha_deg": ev.alpha_deg, "turn": ev.turn,
+            "speed_at_detection_mps": ev.speed_at_detection_mps, "braked": ev.braked,
+            "intermediate": ev.intermediate,
+        })
+
+    # -- commander
+
+    def _commander_tick(self, now: float) -> None:
+        for item in self.commands.drain():
+            cmd = item.value
+            if cmd.verb == "waypoints":
+                self._mission = list(cmd.points)
+                self._mission_id += 1
+                self._index = 0
+                self.mission_state = "active" if self._mission else "idle"
+                self._paused = False
+                self.avoid.send(av.AvoidState(mode=av.Mode.IDLE, since=now))
+                self._emit({"type": "mission", "waypoints": len(self._mission)})
+        plant = self.ports.status.peek()
+        if plant is not None and plant.value.tumbled and self.mission_state == "active":
+            self.mission_state = "failed"
+            self._emit({"type": "mission_failed", "reason": "tumbled"})
+        state = self.avoid.peek()
+        assert state is not None
+        if self.mission_state == "active":
+            pose = self.ports.pose.peek()
+            if state.value.mode is av.Mode.DONE and self._index == len(self._mission) - 1:
+                self.mission_state = "reached"
+                self._emit({"type": "mission_reached", "index": self._index})
+            elif pose is not None and self._index < len(self._mission) - 1:
+                x, y = self._mission[self._index]
+                near = math.hypot(pose.value.x - x, pose.value.y - y)
+                tracking = state.value.mode is av.Mode.TRACKING
+                if tracking and near <= self.cfg.controller.waypoint_zone_m:
+                    self._index += 1
+                    self._emit({"type": "waypoint_reached", "index": self._index - 1})
+        goal = None
+        if self.mission_state == "active":
+            x, y = self._mission[self._index]
+            final = self._index == len(self._mission) - 1
+            goal = Goal(x, y, self._index, final, self._mission_id)
+        self.goal.send(goal)
+
+    # -- controller
+
+    def _controller_tick(self, now: float) -> None:
+        pose_item = self.ports.pose.get()
+        pose_stale = pose_item is None or now - pose_item.t > self.cfg.safety.pose_max_age_s
+        self._set_stale("pose", pose_stale)
+        goal_item = self.goal.peek()
+        goal_stale = goal_item is None or now - goal_item.t > self.cfg.safety.target_max_age_s
+        self._set_stale("goal", goal_stale and self._grace_over(now))
+        self._set_stale("link", not self.plant.link_ok())
+        self._update_safe_stop(now)
+        state_item = self.avoid.peek()
+        assert state_item is not None
+        state = state_item.value
+        if pose_item is None:
+            self.wheels.send(av.WheelTarget(0.0, 0.0, av.protective_decel(0.0, self.p), "no pose"))
+            return
+        pose = pose_item.value
+        goal = None if goal_item is None or goal_item.value is None else goal_item.value
+        hold = self._estop or self._paused or self.safe_stop is not None
+        if hold or goal is None:
+            if goal is None and state.mode is not av.Mode.IDLE:
+                new, _, events = av.step(state, now, pose, None, self.p)
+                for ev in events:
+                    self._record_transition(ev)
+                self.avoid.send(new)
+            reason = "estop" if self._estop else ("paused" if self._paused else (
+                f"safe_stop:{self.safe_stop}" if self.safe_stop else "idle"))
+            self.wheels.send(
+                av.WheelTarget(0.0, 0.0, av.protective_decel(pose.v, self.p), reason)
+            )
+            return
+        new, out, events = av.step(state, now, pose, (goal.x, goal.y), self.p, goal.final)
+        for ev in events:
+            self._record_transition(ev)
+        if new is not state:
+            self.avoid.send(new)
+        self.wheels.send(out)
+
+    # -- drivetrain
+
+    def _drivetrain_tick(self, now: float) -> None:
+        item = self.wheels.get()
+        if item is None or now - item.t > self.cfg.safety.wheels_max_age_s:
+            self._set_stale("controller", item is not None or self._grace_over(now))
+            target = av.WheelTarget(0.0, 0.0, self._protective(), "stale:controller")
+        elif item.seq <= self._hold_until_seq:
+            # A preempted stop holds until the controller has seen it.
+            target = self._held if self._held is not None else item.value
+        else:
+            self._held = None
+            self._set_stale("controller", False)
+            target = item.value
+        if self._estop:
+            target = av.WheelTarget(0.0, 0.0, self.p.max_decel, "estop")
+        elif self.safe_stop is not None:
+            target = av.WheelTarget(0.0, 0.0, self._protective(), f"safe_stop:{self.safe_stop}")
+        self._drive(now, target)
+
+    def _protective(self) -> float:
+        speed = 0.5 * abs(self._cmd_left + self._cmd_right)
+        return av.protective_decel(speed, self.p)
+
+    def _drive(self, now: float, target: av.WheelTarget) -> None:
+        dt = 0.0 if self._last_drive_t is None else max(0.0, now - self._last_drive_t)
+        self._last_drive_t = now
+        up = self.cfg.drivetrain.accel_mps2
+        down = target.max_decel
+        if dt == 0.0:
+            dt = 1.0 / self.cfg.rates.drivetrain_hz
+        self._cmd_left = slew(self._cmd_left, target.left, up, down, dt)
+        self._cmd_right = slew(self._cmd_right, target.right, up, down, dt)
+        self._cmd_seq += 1
+        self.plant.command_wheels(
+            WheelCommand(now, self._cmd_seq, self._cmd_left, self._cmd_right, target.reason)
+        )
+
+    def _preempt(self, target: av.WheelTarget) -> None:
+        """Command the plant at once, bypassing the controller; hold until it catches up."""
+        self._hold_until_seq = self.wheels.statistics().sent
+        self._held = target
+        self._drive(self.clock.now(), target)
+
+    # ------------------------------------------------------------------ safety
+
+    def _grace_over(self, now: float) -> bool:
+        start = self._started_at if self._started_at is not None else now
+        return now - start > self.cfg.safety.startup_grace_s
+
+    def _set_stale(self, what: str, stale: bool) -> None:
+        was = self._stale.get(what, False)
+        if stale == was:
+            return
+        self._stale[what] = stale
+        if stale:
+            log.warning("input stale: %s", what)
+
+    def _update_safe_stop(self, now: float) -> None:
+        stale = sorted(k for k, v in self._stale.items() if v)
+        if stale:
+            self._fresh_since = None
+            if self.safe_stop is None and (self.mission_state == "active" or self._moving()):
+                self.safe_stop = "stale:" + ",".join(stale)
+                self._emit({"type": "safe_stop", "reason": self.safe_stop})
+            return
+        if self.safe_stop is not None and self.safe_stop.startswith("stale:"):
+            if self._fresh_since is None:
+                self._fresh_since = now
+            elif now - self._fresh_since >= self.cfg.safety.recover_s:
+                self._emit({"type": "recovered", "after": self.safe_stop})
+                self.safe_stop = None
+
+    def _moving(self) -> bool:
+        return abs(self._cmd_left) + abs(self._cmd_right) > 0.0
+
+
+def detour_points(rt: Runtime) -> list[tuple[float, float]]:
+    return [tuple(e["intermediate"]) for e in rt.avoidance_events if e.get("intermediate")]
