@@ -75,13 +75,18 @@ class DetectorConfig(Section):
     """Obstacle detection from the calibrated field (sample − moving reference)."""
 
     window_samples: int = Field(
-        40, ge=2, le=10000, description="Moving-window length for the reference field."
+        80, ge=2, le=10000, description="Moving-window length for the reference field, samples."
     )
     lag_samples: int = Field(
-        16, ge=0, le=10000, description="Newest samples kept out of the reference window."
+        40, ge=0, le=10000,
+        description="Newest samples kept out of the reference window, samples.",
     )
     smooth_samples: int = Field(
-        4, ge=1, le=100, description="Samples averaged before thresholding (noise)."
+        4, ge=1, le=100, description="Samples averaged before thresholding (noise), samples."
+    )
+    alpha_samples: int = Field(
+        8, ge=1, le=1000,
+        description="Samples averaged for the reported approach angle α, samples.",
     )
     threshold_ut: float = Field(
         25.0, gt=0, description="|ΔB| above which a sample counts as an obstacle, µT."
@@ -89,8 +94,13 @@ class DetectorConfig(Section):
     release_ut: float = Field(
         15.0, gt=0, description="|ΔB| below which the flag clears (hysteresis), µT."
     )
+    admit_ut: float = Field(
+        12.0, gt=0,
+        description="Smoothed |ΔB| at or above which a sample is kept out of the reference, µT.",
+    )
     min_run: int = Field(
-        3, ge=1, le=1000, description="Consecutive samples over threshold to raise the flag."
+        3, ge=1, le=1000,
+        description="Consecutive samples over threshold to raise the flag, samples.",
     )
     frontal_sector_deg: float = Field(
         60.0, gt=0, le=180, description="Half-angle of the sector ahead that is gated in, deg."
@@ -98,15 +108,56 @@ class DetectorConfig(Section):
     fit_k_ut_cm3: float = Field(
         5200.0, gt=0, description="Distance law |ΔB| = k·D^-n: k in µT·cm^n (paper eq. 6)."
     )
-    fit_n: float = Field(3.0, gt=0, description="Distance law exponent n (paper eq. 6).")
+    fit_n: float = Field(3.0, gt=0, description="Distance law exponent n (paper eq. 6), 1.")
+    max_field_ut: float = Field(
+        5000.0, gt=0,
+        description="A reading beyond this on any axis is rejected as corrupt (the MAG3110 "
+        "spans ±1000), µT.",
+    )
+    vertical_axis: bool = Field(
+        False, description="Count the vertical component in |ΔB| (off: it only adds noise)."
+    )
     compensate_yaw: bool = Field(
         True, description="Remove the Earth field's rotation in the body frame using IMU yaw."
+    )
+    earth_prior_ut: tuple[float, float] | None = Field(
+        None,
+        description="Horizontal Earth field in the world frame (x, y) trusted until turns "
+        "reveal it, µT; unset: learnt from the first turns.",
+    )
+    earth_prior_weight_samples: float = Field(
+        40.0, gt=0,
+        description="Weight of earth_prior_ut, in samples of full yaw spread, samples.",
+    )
+    earth_bound_ut: float = Field(
+        60.0, ge=0,
+        description="Largest error of earth_prior_ut (its whole magnitude when unset): "
+        "until turns reveal the split, detection allows for it, µT.",
+    )
+    noise_ut: float = Field(
+        10.0, ge=0,
+        description="Magnetometer noise assumed for the split's uncertainty, 1σ per axis, µT.",
+    )
+    earth_memory_samples: int = Field(
+        24000, ge=100, le=10_000_000,
+        description="Forgetting time of the body-fixed/world-fixed field split, samples.",
+    )
+    hold_max_samples: int = Field(
+        800, ge=1,
+        description="Unflagged samples held out of the reference in a row before it admits "
+        "them anyway (a lasting change of background), samples.",
+    )
+    max_flag_samples: int = Field(
+        2400, ge=1,
+        description="A flag held longer than this re-bases the reference, samples.",
     )
 
     @model_validator(mode="after")
     def _hysteresis(self) -> DetectorConfig:
         if self.release_ut >= self.threshold_ut:
             raise ValueError("release_ut must be below threshold_ut")
+        if self.admit_ut >= self.threshold_ut:
+            raise ValueError("admit_ut must be below threshold_ut")
         return self
 
 
@@ -203,6 +254,10 @@ class SafetyConfig(Section):
     startup_grace_s: float = Field(
         2.0, ge=0, description="Time allowed for first inputs after start, s."
     )
+    recover_s: float = Field(
+        1.0, ge=0,
+        description="After a stale-input stop, inputs must be fresh this long to resume, s.",
+    )
 
 
 class SimConfig(Section):
@@ -230,6 +285,25 @@ class SimConfig(Section):
         0.2, gt=0, description="Stop the wheels when no drive command came for this long, s."
     )
     seed: int = Field(1, description="Random seed for noise.")
+    status_hz: float = Field(
+        10.0, gt=0, le=1000, description="Plant status rate (edges are also sent at once), Hz."
+    )
+    trace_hz: float = Field(
+        20.0, gt=0, le=1000, description="Rate of the recorded (t, x, y, yaw, v) trace, Hz."
+    )
+    field_cutoff_m: float = Field(
+        0.35, gt=0,
+        description="Obstacles farther than this from the sensor add no field (speed), m.",
+    )
+    field_floor_ut: float = Field(
+        0.3, ge=0,
+        description="Obstacles whose field at the sensor would be below this are skipped, µT.",
+    )
+    field_model: Literal["auto", "model", "model_exact", "law"] = Field(
+        "auto",
+        description="Obstacle field: `model` (virgort.magnetics, tabulated), `model_exact` "
+        "(evaluated every sample), `law` (eq. 6 fallback), `auto` (model when importable).",
+    )
 
 
 class ZenohConfig(Section):
@@ -285,6 +359,14 @@ class SerialConfig(Section):
     watchdog_s: float = Field(0.2, gt=0, description="Firmware stops the wheels after, s.")
     heartbeat_hz: float = Field(20.0, gt=0, description="Bridge heartbeat rate, Hz.")
     reconnect_s: float = Field(0.5, gt=0, description="Wait between reconnect attempts, s.")
+    command_timeout_s: float = Field(
+        0.2, gt=0, description="Bridge sends zero wheels when Zenoh sent no command for, s."
+    )
+    odom_hz: float = Field(50.0, gt=0, le=1000, description="Firmware odometry frame rate, Hz.")
+    status_hz: float = Field(10.0, gt=0, le=1000, description="Firmware status frame rate, Hz.")
+    bridge_status_hz: float = Field(
+        10.0, gt=0, le=1000, description="Bridge PlantStatus publication rate, Hz."
+    )
 
 
 class VirgoConfig(Section):
