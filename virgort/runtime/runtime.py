@@ -158,7 +158,8 @@ class Runtime:
         self._cmd_left = self._cmd_right = 0.0
         self._cmd_seq += 1
         try:
-            self.plant.command_wheels(WheelCommand(self.clock.now(), self._cmd_seq, 0.0, 0.0, reason))
+            t = self.clock.now()
+            self.plant.command_wheels(WheelCommand(t, self._cmd_seq, 0.0, 0.0, reason))
         except Exception:  # the last word must not hide the error that brought us here
             log.exception("could not command the final stop")
 
@@ -239,7 +240,8 @@ class Runtime:
                 "id": self._mission_id,
                 "index": self._index,
                 "waypoints": len(self._mission),
-                "goal": None if goal is None or goal.value is None else [goal.value.x, goal.value.y],
+                "goal": None if goal is None or goal.value is None
+                else [goal.value.x, goal.value.y],
             },
             "paused": self._paused,
             "estop": self._estop,
