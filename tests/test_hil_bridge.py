@@ -1,0 +1,132 @@
+"""Mock firmware ↔ pty ↔ `virgort bridge` ↔ Zenoh (loopback, no scouting) ↔ ZenohPlant."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from virgort.config import ZenohConfig
+from virgort.messages import WheelCommand
+from virgort.runtime.clock import MonotonicClock
+from virgort.runtime.plant import PlantPorts
+from virgort.transport.session import free_tcp_port, open_session
+from virgort.transport.zenoh_plant import ZenohPlant
+
+pytestmark = [pytest.mark.hil, pytest.mark.zenoh]
+
+
+async def _until(pred, timeout=5.0):
+    t0 = time.monotonic()
+    while not pred():
+        if time.monotonic() - t0 > timeout:
+            return False
+        await asyncio.sleep(0.01)
+    return True
+
+
+def _start(fw_args: list[str], hub: str, robot: str):
+    fw = subprocess.Popen([sys.executable, "-m", "hil.mock_firmware", *fw_args],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    path = fw.stdout.readline().strip()
+    br = subprocess.Popen(
+        [sys.executable, "-m", "virgort", "bridge", "--robot", robot, "--serial", path,
+         "--listen", hub, "--no-multicast-scouting", "--set", "zenoh.connect=[]"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return fw, br
+
+
+def _events(err: str) -> list[dict]:
+    return [json.loads(x) for x in err.splitlines() if x.startswith("{")]
+
+
+def test_chain_drives_with_faults_and_stops_when_the_bridge_dies():
+    """With 1 % corrupted and 1 % dropped frames the robot drives on command, the errors
+    are counted, and after SIGKILL of the bridge the firmware watchdog stops the wheels
+    within 200 ms of the bridge's last frame."""
+    hub = f"tcp/127.0.0.1:{free_tcp_port()}"
+    fw, br = _start(["--corrupt-rate", "0.01", "--drop-rate", "0.01"], hub, "hil1")
+    try:
+        async def main():
+            zc = ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,))
+            with open_session(zc) as session:
+                plant = ZenohPlant(session, "hil1")
+                ports = PlantPorts.create(MonotonicClock())
+                task = asyncio.create_task(plant.run(ports))
+                assert await _until(lambda: ports.pose.peek() is not None, 10.0)
+                x0 = ports.pose.peek().value.x
+                t0 = time.monotonic()
+                n = 0
+                while time.monotonic() - t0 < 2.0:
+                    n += 1
+                    plant.command_wheels(WheelCommand(time.monotonic(), n, 0.04, 0.04, "test"))
+                    await asyncio.sleep(0.02)
+                moved = ports.pose.peek().value.x - x0
+                mags = ports.mag.peek().seq
+                status = ports.status.peek().value
+                br.kill()
+                t_kill = time.monotonic()
+                await asyncio.sleep(0.6)
+                task.cancel()
+                await asyncio.gather(task, return_exceptions=True)
+                plant.close()
+                return moved, mags, status, t_kill
+
+        moved, mags, status, t_kill = asyncio.run(main())
+    finally:
+        br.kill()
+        fw.send_signal(signal.SIGINT)
+        _, err = fw.communicate(timeout=5)
+        br.communicate(timeout=5)
+    trips = [e for e in _events(err) if e["event"] == "watchdog_trip" and e["t"] > t_kill]
+    assert moved > 0.04  # ~0.08 m at 0.04 m/s for 2 s, minus start-up
+    assert mags > 100
+    c = status.counters
+    assert c["crc_errors"] + c["framing_errors"] > 0 and c["lost_frames"] > 0
+    assert c["wheels_rejected"] == 0 and c["fw_crc_errors"] == 0
+    assert trips, "the watchdog never tripped after the bridge died"
+    stop_after_kill = trips[0]["t"] - t_kill
+    assert trips[0]["since_last_cmd_s"] <= 0.21
+    assert stop_after_kill <= 0.25  # last frame ≤ 50 ms before the kill, + 200 ms
+    print(f"moved {moved:.3f} m; counters {c}; watchdog {stop_after_kill * 1000:.0f} ms "
+          f"after SIGKILL, {trips[0]['since_last_cmd_s'] * 1000:.0f} ms after the last frame")
+
+
+def test_sigint_sends_zero_and_exits_0():
+    """SIGINT makes the bridge send zero wheels and exit 0 (no watchdog trip needed)."""
+    hub = f"tcp/127.0.0.1:{free_tcp_port()}"
+    fw, br = _start([], hub, "hil2")
+    try:
+        async def main():
+            zc = ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,))
+            with open_session(zc) as session:
+                plant = ZenohPlant(session, "hil2")
+                ports = PlantPorts.create(MonotonicClock())
+                task = asyncio.create_task(plant.run(ports))
+                assert await _until(lambda: ports.pose.peek() is not None, 10.0)
+                for n in range(10):
+                    plant.command_wheels(WheelCommand(time.monotonic(), n, 0.04, 0.04, "t"))
+                    await asyncio.sleep(0.02)
+                br.send_signal(signal.SIGINT)
+                rc = await asyncio.to_thread(br.wait, 5)
+                await asyncio.sleep(0.4)
+                task.cancel()
+                await asyncio.gather(task, return_exceptions=True)
+                plant.close()
+                return rc
+
+        rc = asyncio.run(main())
+    finally:
+        br.kill()
+        fw.send_signal(signal.SIGINT)
+        _, err = fw.communicate(timeout=5)
+    assert rc == 0
+    # Zero arrived before the silence: the watchdog found the wheels already stopped.
+    trips = [e for e in _events(err) if e["event"] == "watchdog_trip"]
+    stops = [e for e in _events(err) if e["event"] == "wheels_stopped"]
+    assert trips and stops and stops[0]["since_last_cmd_s"] <= 0.21
