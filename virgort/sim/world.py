@@ -6,7 +6,7 @@ no clock or I/O — `virgort.sim.plant` puts it on a clock and delivers its samp
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar, Protocol
 
@@ -18,8 +18,8 @@ from virgort.messages import MagSample, PlantStatus, Pose
 
 UT = 1e-6  # tesla per µT
 MU0_4PI = 1e-7
-NEAR_M = 0.1  # below this clearance every physics step checks contacts exactly
-FAR_CHECK_STEPS = 20
+NEAR_M = 0.02  # below this clearance every physics step checks contacts exactly
+FAR_CHECK_STEPS = 10
 
 # ---------------------------------------------------------------------------
 # Obstacles (world frame, SI)
@@ -77,6 +77,9 @@ def nearest_point(obstacle: Obstacle, px: float, py: float) -> tuple[float, floa
 # Field models: what an obstacle or another robot adds at our sensor (body frame, T)
 
 
+Vec3 = Sequence[float]  # (3,) array or tuple, T
+
+
 class FieldModel(Protocol):
     """The magnetic side of the world, all in the body frame of the sensing robot."""
 
@@ -84,15 +87,15 @@ class FieldModel(Protocol):
         """The robot's own assembly at its sensor (zero when perfectly built)."""
         ...
 
-    def box(self, rel_xy: tuple[float, float], size_m: float, rel_yaw: float) -> np.ndarray:
+    def box(self, rel_xy: tuple[float, float], size_m: float, rel_yaw: float) -> Vec3:
         """ΔB of a steel box whose centre is at `rel_xy` (body frame), turned by rel_yaw."""
         ...
 
-    def wall(self, distance_m: float, alpha: float) -> np.ndarray:
+    def wall(self, distance_m: float, alpha: float) -> Vec3:
         """ΔB of an infinite wall at `distance_m` from the sensor, normal bearing alpha."""
         ...
 
-    def robot(self, rel_xy: tuple[float, float], rel_yaw: float) -> np.ndarray:
+    def robot(self, rel_xy: tuple[float, float], rel_yaw: float) -> Vec3:
         """Field of another robot's assembly centred at rel_xy (body frame)."""
         ...
 
@@ -181,9 +184,9 @@ class MagneticsFieldModel:
         )
 
 
-def _rotate_z(v: np.ndarray, angle: float) -> np.ndarray:
+def _rotate_z(v: Sequence[float], angle: float) -> tuple[float, float, float]:
     c, s = math.cos(angle), math.sin(angle)
-    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+    return (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2])
 
 
 class TabulatedFieldModel:
@@ -212,29 +215,31 @@ class TabulatedFieldModel:
     def self_residual(self) -> np.ndarray:
         return self._residual
 
-    def _line(self, table: dict, x: float, fn: Callable[[float], np.ndarray]) -> np.ndarray:
+    def _line(self, table: dict, x: float, fn: Callable[[float], np.ndarray]) -> tuple:
         f = x / self.STEP_1D_M
         i = math.floor(f)
         a = f - i
-        out = []
-        for j in (i, i + 1):
-            val = table.get(j)
-            if val is None:
-                val = table[j] = fn(max(j, 1) * self.STEP_1D_M)
-            out.append(val)
-        return out[0] * (1.0 - a) + out[1] * a
+        lo = table.get(i)
+        if lo is None:
+            lo = table[i] = tuple(float(c) for c in fn(max(i, 1) * self.STEP_1D_M))
+        hi = table.get(i + 1)
+        if hi is None:
+            hi = table[i + 1] = tuple(float(c) for c in fn((i + 1) * self.STEP_1D_M))
+        return (lo[0] + a * (hi[0] - lo[0]), lo[1] + a * (hi[1] - lo[1]),
+                lo[2] + a * (hi[2] - lo[2]))
 
-    def wall(self, distance_m: float, alpha: float) -> np.ndarray:
+    def wall(self, distance_m: float, alpha: float) -> tuple[float, float, float]:
         table = self._table("wall")
         return _rotate_z(self._line(table, distance_m, lambda d: self.exact.wall(d, 0.0)), alpha)
 
-    def robot(self, rel_xy: tuple[float, float], rel_yaw: float) -> np.ndarray:
+    def robot(self, rel_xy: tuple[float, float], rel_yaw: float) -> tuple[float, float, float]:
         table = self._table("robot")
         r = math.hypot(rel_xy[0], rel_xy[1])
         base = self._line(table, r, lambda d: self.exact.robot((d, 0.0), 0.0))
         return _rotate_z(base, math.atan2(rel_xy[1], rel_xy[0]))
 
-    def box(self, rel_xy: tuple[float, float], size_m: float, rel_yaw: float) -> np.ndarray:
+    def box(self, rel_xy: tuple[float, float], size_m: float,
+            rel_yaw: float) -> tuple[float, float, float]:
         table = self._table("box", round(size_m, 6))
         # The sensor in the box's frame (box centre at rel_xy, turned by rel_yaw).
         c, s = math.cos(rel_yaw), math.sin(rel_yaw)
@@ -255,10 +260,11 @@ class TabulatedFieldModel:
                         pu = math.copysign(half + 1e-4, pu)
                     else:
                         pw = math.copysign(half + 1e-4, pw)
-                val = table[key] = self.exact.box((-pu, -pw), size_m, 0.0)
+                val = table[key] = tuple(float(x) for x in self.exact.box((-pu, -pw), size_m, 0.0))
             vals.append(val)
-        body = (vals[0] * ((1 - a) * (1 - b)) + vals[1] * (a * (1 - b))
-                + vals[2] * ((1 - a) * b) + vals[3] * (a * b))
+        w00, w10, w01, w11 = (1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b
+        v0, v1, v2, v3 = vals
+        body = tuple(w00 * v0[k] + w10 * v1[k] + w01 * v2[k] + w11 * v3[k] for k in range(3))
         return _rotate_z(body, rel_yaw)
 
 
@@ -355,9 +361,12 @@ class SimWorld:
         self.robots: dict[str, SimRobot] = {}
         self._order: list[SimRobot] = []
         self._rngs: list[np.random.Generator] = []
-        self._earth = np.asarray(sim.earth_field_ut, dtype=float) * UT
-        self._residual = self.field.self_residual()
+        self._earth = tuple(float(c) * UT for c in sim.earth_field_ut)
+        self._noise_buf: list[list[float]] = []
+        self._residual = tuple(float(c) for c in self.field.self_residual())
+        self._ranges()
         self._subs: dict[str, list[tuple[Callback | None, Callback | None, Callback | None]]] = {}
+        self.started = False
         self.reset_time(start)
 
     # -- setup --------------------------------------------------------------
@@ -378,6 +387,12 @@ class SimWorld:
             "status": 1.0 / sim.status_hz, "trace": 1.0 / sim.trace_hz,
         }
 
+    def start(self, t: float) -> None:
+        """Begin at time `t` (once): from now on commands may carry `now`."""
+        if not self.started:
+            self.reset_time(t)
+            self.started = True
+
     @property
     def t(self) -> float:
         return self.t0 + self.k * self.dt
@@ -391,6 +406,7 @@ class SimWorld:
         self._order.append(r)
         # One stream per robot, so adding a robot never changes another robot's noise.
         self._rngs.append(np.random.default_rng([self.seed, r.index]))
+        self._noise_buf.append([])
         return r
 
     def subscribe(self, robot_id: str, *, on_mag: Callback | None = None,
@@ -406,7 +422,7 @@ class SimWorld:
     def command(self, robot_id: str, left: float, right: float, now: float | None = None) -> None:
         """Set a robot's wheel targets (latest wins) and feed its watchdog. With `now`,
         the world first catches up to that time, so the command takes effect on time."""
-        if now is not None:
+        if now is not None and self.started:
             self.advance_to(now)
         r = self.robots[robot_id]
         r.target_left = float(left)
@@ -546,52 +562,93 @@ class SimWorld:
 
     # -- samples -------------------------------------------------------------
 
-    def mag_field(self, r: SimRobot) -> np.ndarray:
+    def _ranges(self) -> None:
+        """How far each kind of obstacle reaches before its field drops under the floor."""
+        floor = self.cfg.sim.field_floor_ut * UT
+        cap = self.cfg.sim.field_cutoff_m
+        fm = self.field
+
+        def reach(strength: Callable[[float], float], start: float) -> float:
+            d = start
+            while d < cap and strength(d) >= floor:
+                d += 0.005
+            return min(d, cap)
+
+        self._reach_wall = reach(lambda d: float(np.linalg.norm(fm.wall(d, 0.0))), 0.03)
+        self._reach_robot = reach(lambda d: float(np.linalg.norm(fm.robot((d, 0.0), 0.0))),
+                                  2 * self.radius)
+        self._reach_box = {
+            size: reach(lambda d, sz=size: float(np.linalg.norm(
+                fm.box((d + sz / 2, 0.0), sz, 0.0))), 0.03)
+            for size in {ob.size_m for ob in self.obstacles if isinstance(ob, Box)}
+        }
+
+    def mag_field(self, r: SimRobot) -> tuple[float, float, float]:
         """The true body-frame field at robot `r`'s sensor, T (no noise)."""
         c, s = math.cos(r.yaw), math.sin(r.yaw)
         e = self._earth
-        b = np.array([c * e[0] + s * e[1], -s * e[0] + c * e[1], e[2]]) + self._residual
-        cutoff = self.cfg.sim.field_cutoff_m
+        bx = c * e[0] + s * e[1] + self._residual[0]
+        by = -s * e[0] + c * e[1] + self._residual[1]
+        bz = e[2] + self._residual[2]
+        field = self.field
         for ob in self.obstacles:
-            qx, qy, d = nearest_point(ob, r.x, r.y)
-            if d > cutoff:
-                continue
             if isinstance(ob, Box):
                 dx, dy = ob.x - r.x, ob.y - r.y
-                b += self.field.box((c * dx + s * dy, -s * dx + c * dy), ob.size_m, ob.yaw - r.yaw)
+                # Cheap reject before the exact distance: centre distance minus half diagonal.
+                if math.hypot(dx, dy) - 0.7072 * ob.size_m > self._reach_box[ob.size_m]:
+                    continue
+                v = field.box((c * dx + s * dy, -s * dx + c * dy), ob.size_m, ob.yaw - r.yaw)
             else:
+                qx, qy, d = nearest_point(ob, r.x, r.y)
+                if d > self._reach_wall:
+                    continue
                 # A finite wall counts as the infinite wall through its nearest point
                 # (edge effects ignored); for an infinite wall that is exact.
-                alpha = math.atan2(qy - r.y, qx - r.x) - r.yaw
-                b += self.field.wall(max(d, 1e-4), alpha)
+                v = field.wall(max(d, 1e-4), math.atan2(qy - r.y, qx - r.x) - r.yaw)
+            bx += v[0]
+            by += v[1]
+            bz += v[2]
+        reach2 = self._reach_robot * self._reach_robot
         for o in self._order:
             if o is r:
                 continue
             dx, dy = o.x - r.x, o.y - r.y
-            if dx * dx + dy * dy > cutoff * cutoff:
+            if dx * dx + dy * dy > reach2:
                 continue
-            b += self.field.robot((c * dx + s * dy, -s * dx + c * dy), o.yaw - r.yaw)
-        return b
+            v = field.robot((c * dx + s * dy, -s * dx + c * dy), o.yaw - r.yaw)
+            bx += v[0]
+            by += v[1]
+            bz += v[2]
+        return bx, by, bz
+
+    def _normals(self, r: SimRobot, n: int) -> list[float]:
+        """n standard normal draws from r's own stream (drawn in blocks: numpy per call
+        would cost more than the whole sample)."""
+        buf = self._noise_buf[r.index]
+        if len(buf) < n:
+            buf.extend(self._rngs[r.index].standard_normal(4096).tolist())
+        out = buf[-n:]
+        del buf[-n:]
+        return out
 
     def sample_mag(self, r: SimRobot, now: float | None = None) -> MagSample:
         """A noisy magnetometer reading with the IMU yaw (draws from r's noise stream)."""
         sim = self.cfg.sim
-        rng = self._rngs[r.index]
-        noise = rng.standard_normal(4)
-        b = self.mag_field(r)
+        n0, n1, n2, n3 = self._normals(r, 4)
+        bx, by, bz = self.mag_field(r)
         sig = sim.mag_noise_ut * UT
         r.mag_seq += 1
-        yaw = math.remainder(r.yaw + math.radians(sim.yaw_noise_deg) * noise[3], math.tau)
+        yaw = math.remainder(r.yaw + math.radians(sim.yaw_noise_deg) * n3, math.tau)
         return MagSample(self.t if now is None else now, r.mag_seq,
-                         float(b[0] + sig * noise[0]), float(b[1] + sig * noise[1]),
-                         float(b[2] + sig * noise[2]), yaw, r.omega)
+                         bx + sig * n0, by + sig * n1, bz + sig * n2, yaw, r.omega)
 
     def sample_pose(self, r: SimRobot, now: float | None = None) -> Pose:
-        sim = self.cfg.sim
-        nx, ny = self._rngs[r.index].standard_normal(2) * sim.pose_noise_m
+        """A pose with position noise; v and omega are the shell's true speeds."""
+        nx, ny = self._normals(r, 2)
+        sig = self.cfg.sim.pose_noise_m
         r.pose_seq += 1
-        return Pose(self.t if now is None else now, r.pose_seq, r.x + float(nx),
-                    r.y + float(ny), r.yaw, r.v, r.omega)
+        return Pose(self.t if now is None else now, r.pose_seq, r.x + sig * nx,
+                    r.y + sig * ny, r.yaw, r.v, r.omega)
 
     def status(self, r: SimRobot, now: float | None = None) -> PlantStatus:
         r.status_seq += 1
