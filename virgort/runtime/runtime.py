@@ -86,7 +86,7 @@ class Runtime:
         self.goal: Latest[Goal | None] = Latest("goal", clock)
         self.wheels: Latest[av.WheelTarget] = Latest("wheel_target", clock)
         self.commands: Fifo[MissionCommand] = Fifo("commands", clock, maxsize=32)
-        self.avoid.send(av.AvoidState())
+        self.avoid.send(av.AvoidState(), t=0.0)  # no clock call: may be built outside a loop
         self.stats = {
             "sensing": LoopStats("sensing", cfg.rates.sensing_hz),
             "commander": LoopStats("commander", cfg.rates.commander_hz),
@@ -180,9 +180,10 @@ class Runtime:
         self._emit({"type": "resume"})
 
     def estop(self) -> None:
-        """Latched emergency stop: the wheels go to zero now, from the caller's context."""
+        """Latched emergency stop: the wheels go to zero now, from the caller's context,
+        as fast as the ball allows without tumbling (a tumble is the worse outcome)."""
         self._estop = True
-        self._preempt(av.WheelTarget(0.0, 0.0, self.p.max_decel, "estop"))
+        self._preempt(av.WheelTarget(0.0, 0.0, self._protective(), "estop"))
         self._emit({"type": "estop"})
 
     def reset(self) -> None:
@@ -461,7 +462,7 @@ class Runtime:
             self._set_stale("controller", False)
             target = item.value
         if self._estop:
-            target = av.WheelTarget(0.0, 0.0, self.p.max_decel, "estop")
+            target = av.WheelTarget(0.0, 0.0, self._protective(), "estop")
         elif self.safe_stop is not None:
             target = av.WheelTarget(0.0, 0.0, self._protective(), f"safe_stop:{self.safe_stop}")
         self._drive(now, target)

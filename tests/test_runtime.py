@@ -1,0 +1,218 @@
+"""The runtime against the in-process simulated plant on the virtual clock: missions,
+staleness stops, shutdown, commands."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from dataclasses import dataclass, field
+
+import pytest
+
+from virgort.config import VirgoConfig, load_config
+from virgort.errors import ConfigError
+from virgort.messages import WheelCommand
+from virgort.runtime.clock import LoopClock, run_virtual
+from virgort.runtime.plant import PlantPorts
+from virgort.runtime.runtime import Runtime
+from virgort.sim.plant import InProcessPlant
+from virgort.sim.world import Box, SimWorld
+
+
+@dataclass
+class FaultyPlant:
+    """The real in-process plant with a fault at its edge: after `cut_at` seconds the
+    chosen stream ('mag' or 'pose') stops reaching the runtime."""
+
+    inner: InProcessPlant
+    cut: str | None = None
+    cut_at: float = math.inf
+    commands: list[WheelCommand] = field(default_factory=list)
+
+    async def run(self, ports: PlantPorts) -> None:
+        clock = self.inner.clock
+        gated = PlantPorts.create(clock)
+        gated.mag, gated.pose, gated.status = ports.mag, ports.pose, ports.status
+        if self.cut:
+            real = getattr(ports, self.cut)
+
+            class Gate:
+                def send(_self, value, *, t=None):  # noqa: N805 - tiny shim
+                    if clock.now() < self.cut_at:
+                        return real.send(value, t=t)
+                    return None
+
+            setattr(gated, self.cut, Gate())
+        await self.inner.run(gated)
+
+    def command_wheels(self, cmd: WheelCommand) -> None:
+        self.commands.append(cmd)
+        self.inner.command_wheels(cmd)
+
+    def link_ok(self) -> bool:
+        return True
+
+
+def _setup(cfg: VirgoConfig, obstacles=(), cut=None, cut_at=math.inf):
+    clock = LoopClock()
+    world = SimWorld(cfg, list(obstacles), seed=3)
+    world.add_robot("r1", 0.0, 0.0, 0.0)
+    plant = FaultyPlant(InProcessPlant(world, "r1", clock), cut, cut_at)
+    return clock, world, plant, Runtime(cfg, plant, clock)
+
+
+async def _run_until(rt: Runtime, clock: LoopClock, t_end: float, stop_when=None) -> None:
+    task = asyncio.create_task(rt.run())
+    while clock.now() < t_end:
+        await clock.sleep(0.05)
+        if stop_when is not None and stop_when():
+            break
+    rt.shutdown()
+    await task
+
+
+def test_goto_reaches_target_and_stops() -> None:
+    """A goto with no obstacle ends 'reached', inside the waypoint zone, wheels at zero."""
+    cfg = load_config()
+
+    async def main():
+        clock, world, plant, rt = _setup(cfg)
+        rt.goto(0.4, 0.1)
+        await _run_until(rt, clock, 40.0, lambda: rt.mission_state != "active" and
+                         clock.now() > 1.0)
+        return world.robots["r1"], rt, plant
+
+    robot, rt, plant = run_virtual(main())
+    assert rt.mission_state == "reached"
+    assert math.hypot(robot.x - 0.4, robot.y - 0.1) <= cfg.controller.waypoint_zone_m + 0.01
+    assert plant.commands[-1].is_stop
+
+
+def test_waypoint_list_visited_in_order() -> None:
+    """Waypoints are visited in order and the mission ends at the last one."""
+    cfg = load_config()
+
+    async def main():
+        clock, world, plant, rt = _setup(cfg)
+        rt.set_waypoints([(0.3, 0.0), (0.3, 0.3)])
+        await _run_until(rt, clock, 60.0, lambda: rt.mission_state != "active" and
+                         clock.now() > 1.0)
+        return world.robots["r1"], rt
+
+    robot, rt = run_virtual(main())
+    reached = [e["index"] for e in rt.events if e["type"] == "waypoint_reached"]
+    assert reached == [0] and rt.mission_state == "reached"
+    assert math.hypot(robot.x - 0.3, robot.y - 0.3) < 0.04
+
+
+@pytest.mark.parametrize("stream", ["mag", "pose"])
+def test_stale_input_brings_controlled_stop(stream: str) -> None:
+    """When the magnetometer or the pose stops arriving mid-motion, the robot stops
+    (no tumble) and the status names the stale input."""
+    cfg = load_config()
+
+    async def main():
+        clock, world, plant, rt = _setup(cfg, cut=stream, cut_at=4.0)
+        rt.goto(2.0, 0.0)
+        await _run_until(rt, clock, 7.0)
+        return world.robots["r1"], rt
+
+    robot, rt = run_virtual(main())
+    want = "sensor" if stream == "mag" else "pose"
+    assert rt.safe_stop is not None and want in rt.safe_stop
+    assert abs(robot.v) < 1e-3 and not robot.tumbled
+    assert any(e["type"] == "safe_stop" for e in rt.events)
+
+
+def test_shutdown_leaves_wheels_at_zero_mid_motion() -> None:
+    """Shutting down while driving commands zero wheels as the last word."""
+    cfg = load_config()
+
+    async def main():
+        clock, world, plant, rt = _setup(cfg)
+        rt.goto(2.0, 0.0)
+        await _run_until(rt, clock, 3.0)
+        return plant
+
+    plant = run_virtual(main())
+    assert max(c.left for c in plant.commands) > 0.03  # it was moving
+    assert plant.commands[-1].is_stop and plant.commands[-1].reason == "shutdown"
+
+
+def test_cancellation_also_stops_wheels() -> None:
+    """Cancelling run() (not a clean shutdown) still ends with a stop command."""
+    cfg = load_config()
+
+    async def main():
+        clock, world, plant, rt = _setup(cfg)
+        rt.goto(2.0, 0.0)
+        task = asyncio.create_task(rt.run())
+        await clock.sleep(3.0)
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await task
+        return plant
+
+    plant = run_virtual(main())
+    assert plant.commands[-1].is_stop
+
+
+def test_estop_latches_until_reset() -> None:
+    """estop stops at once and holds through a resume; reset lets the mission go on."""
+    cfg = load_config()
+
+    async def main():
+        clock, world, plant, rt = _setup(cfg)
+        rt.goto(1.0, 0.0)
+        task = asyncio.create_task(rt.run())
+        await clock.sleep(3.0)
+        rt.estop()
+        assert plant.commands[-1].reason == "estop"
+        rt.resume()
+        await clock.sleep(2.0)
+        v_held = world.robots["r1"].v
+        rt.reset()
+        await clock.sleep(2.0)
+        v_after = world.robots["r1"].v
+        rt.shutdown()
+        await task
+        return v_held, v_after
+
+    v_held, v_after = run_virtual(main())
+    assert v_held == 0.0 and v_after > 0.01
+
+
+def test_set_params_validates_and_names_field() -> None:
+    """Run-time parameter changes are validated; a bad one names the field."""
+    cfg = load_config()
+    clock = LoopClock()
+    world = SimWorld(cfg, [], seed=1)
+    world.add_robot("r1", 0, 0, 0)
+    rt = Runtime(cfg, InProcessPlant(world, "r1", clock), clock)
+    assert rt.set_params({"controller.cruise_speed_mps": 0.03})[
+        "controller.cruise_speed_mps"] == 0.03
+    with pytest.raises(ConfigError, match="cruise_speed_mps"):
+        rt.set_params({"controller.cruise_speed_mps": -1})
+    with pytest.raises(ConfigError, match="robot.track_m"):
+        rt.set_params({"robot.track_m": 0.05})
+
+
+def test_obstacle_avoided_with_stop_from_sensing_path() -> None:
+    """A box on the path is detected, the stop goes out at the detection instant, the
+    robot turns away and still reaches the target without contact."""
+    cfg = load_config()
+
+    async def main():
+        clock, world, plant, rt = _setup(cfg, obstacles=[Box(0.4, -0.03, 0.08)])
+        rt.goto(0.8, 0.0)
+        await _run_until(rt, clock, 60.0, lambda: rt.mission_state != "active" and
+                         clock.now() > 1.0)
+        return world.robots["r1"], rt, plant
+
+    robot, rt, plant = run_virtual(main())
+    assert rt.mission_state == "reached" and robot.contacts == 0 and not robot.tumbled
+    ev = rt.avoidance_events[0]
+    assert ev["turn"] == "ccw"
+    # The first braking command carries the detection's timestamp exactly.
+    first_brake = next(c for c in plant.commands if c.reason in ("brake", "stop"))
+    assert first_brake.t == pytest.approx(ev["t_s"], abs=1e-4)
