@@ -73,16 +73,23 @@ def build_zenoh_config(
             raise TransportError(f"cannot load zenoh config {zc.config_file}: {exc}") from exc
     else:
         conf = zenoh.Config()
-    _insert(conf, "mode", zc.mode)
+    # Over a file, only what was set explicitly (flags, --set, TOML) overrides it...
+    explicit = zc.model_fields_set if zc.config_file else set(type(zc).model_fields)
+    if "mode" in explicit:
+        _insert(conf, "mode", zc.mode)
     lis = list(listen if listen is not None else zc.listen)
     con = list(connect if connect is not None else zc.connect)
     if lis or not zc.config_file:
         _insert(conf, "listen/endpoints", lis)
     if con or not zc.config_file:
         _insert(conf, "connect/endpoints", con)
+    # ...except multicast scouting: it leaves the loopback, so only virgort's own
+    # setting (off by default) decides, whatever a file says.
     _insert(conf, "scouting/multicast/enabled", bool(zc.multicast_scouting))
-    _insert(conf, "scouting/gossip/enabled", bool(zc.gossip_scouting))
-    _insert(conf, "transport/link/tx/lease", int(zc.lease_ms))
+    if "gossip_scouting" in explicit:
+        _insert(conf, "scouting/gossip/enabled", bool(zc.gossip_scouting))
+    if "lease_ms" in explicit:
+        _insert(conf, "transport/link/tx/lease", int(zc.lease_ms))
     return conf
 
 

@@ -1,0 +1,178 @@
+"""The shipped secured router config (user/password + access control) on loopback:
+only the operator can command the robot, only the runtime can drive the wheels, only
+the plant can publish what the robot measures; everyone authenticated can watch."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from virgort.config import CommandsConfig, ZenohConfig
+from virgort.errors import CommandError, TransportError
+from virgort.messages import Pose, WheelCommand
+from virgort.transport import client, codec
+from virgort.transport.commands import CommandServer
+from virgort.transport.keys import RobotKeys
+from virgort.transport.session import build_zenoh_config, free_tcp_port
+
+pytestmark = pytest.mark.zenoh
+
+ROOT = Path(__file__).resolve().parents[1]
+ZDIR = ROOT / "config" / "zenoh"
+K = RobotKeys("r1")
+
+
+class Fake:
+    def __init__(self):
+        self.calls = []
+
+    def goto(self, x, y):
+        self.calls.append(("goto", x, y))
+
+    def status(self):
+        return {"estop": False}
+
+
+def _conf(name: str, endpoint: str, **extra: str) -> zenoh.Config:
+    zc = ZenohConfig(config_file=str(ZDIR / name))
+    if name.startswith("router"):
+        conf = build_zenoh_config(zc, listen=[endpoint])
+        conf.insert_json5("transport/auth/usrpwd/dictionary_file",
+                          f'"{ZDIR / "credentials.txt"}"')
+    else:
+        conf = build_zenoh_config(zc, connect=[endpoint])
+    for k, v in extra.items():
+        conf.insert_json5(k, v)
+    return conf
+
+
+def _wait(pred, timeout=3.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if pred():
+            return True
+        time.sleep(0.02)
+    return pred()
+
+
+@pytest.fixture(scope="module")
+def net():
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    loop = asyncio.new_event_loop()
+    th = threading.Thread(target=loop.run_forever, daemon=True)
+    th.start()
+    router = zenoh.open(_conf("router.json5", ep))
+    sessions = {who: zenoh.open(_conf(f"client-{who}.json5", ep))
+                for who in ("runtime", "plant", "operator", "viewer")}
+    fake = Fake()
+    server = CommandServer(sessions["runtime"], "r1", fake, CommandsConfig(), loop)
+    try:
+        yield ep, sessions, fake
+    finally:
+        server.close()
+        for s in sessions.values():
+            s.close()
+        router.close()
+        loop.call_soon_threadsafe(loop.stop)
+        th.join(2)
+        loop.close()
+
+
+def test_operator_can_command(net):
+    """The operator's goto reaches the runtime and is acknowledged."""
+    _, s, fake = net
+    rep = None
+    for _ in range(30):  # routes form within a few hundred ms of connecting
+        try:
+            rep = client.call(s["operator"], "r1", "goto", {"x_m": 0.3, "y_m": 0.1},
+                              timeout_s=1.0)
+            break
+        except CommandError:
+            time.sleep(0.1)
+    assert rep is not None and rep["ok"] is True
+    assert fake.calls[-1] == ("goto", 0.3, 0.1)
+
+
+def test_viewer_cannot_command(net):
+    """A viewer's command is dropped by the router: no reply, and the runtime never sees it."""
+    _, s, fake = net
+    n = len(fake.calls)
+    with pytest.raises(CommandError, match="no reply"):
+        client.call(s["viewer"], "r1", "goto", {"x_m": 0.3, "y_m": 0.1}, timeout_s=1.0)
+    assert len(fake.calls) == n
+
+
+def test_unauthenticated_client_is_refused(net):
+    """A client without credentials cannot even open a session to the router."""
+    ep, _, fake = net
+    zc = ZenohConfig(mode="client", connect=(ep,))
+    conf = build_zenoh_config(zc)
+    conf.insert_json5("connect/timeout_ms", "1000")
+    try:
+        session = zenoh.open(conf)
+    except zenoh.ZError:
+        return
+    try:  # if a session opened at all, it must not reach anything
+        n = len(fake.calls)
+        with pytest.raises((CommandError, TransportError)):
+            client.call(session, "r1", "goto", {"x_m": 0.3, "y_m": 0.1}, timeout_s=1.0)
+        assert len(fake.calls) == n
+    finally:
+        session.close()
+
+
+def test_wrong_password_is_refused(net):
+    """The operator's name with a wrong password gets no session."""
+    ep, _, _ = net
+    conf = _conf("client-operator.json5", ep, **{
+        "transport/auth/usrpwd/password": '"guess"', "connect/timeout_ms": "1000"})
+    with pytest.raises(zenoh.ZError):
+        zenoh.open(conf).close()
+
+
+def test_only_runtime_drives_wheels(net):
+    """Wheel commands from the runtime reach the plant; from a viewer or operator, not."""
+    _, s, _ = net
+    got: list[WheelCommand] = []
+    sub = s["plant"].declare_subscriber(
+        K.wheels, lambda smp: got.append(codec.decode_wheels(smp.payload.to_bytes())))
+    try:
+        time.sleep(0.3)
+        for who in ("viewer", "operator"):
+            s[who].put(K.wheels, codec.encode_wheels(WheelCommand(0.0, 1, 0.06, 0.06, who)))
+        assert _wait(lambda: False, 0.4) is False
+        assert got == []
+        s["runtime"].put(K.wheels, codec.encode_wheels(WheelCommand(0.0, 2, 0.0, 0.0, "rt")))
+        assert _wait(lambda: len(got) == 1)
+        assert got[0].reason == "rt"
+    finally:
+        sub.undeclare()
+
+
+def test_only_plant_publishes_state_and_viewer_reads_it(net):
+    """Viewer and runtime receive the plant's pose; poses faked by others are dropped
+    (a session's own put is delivered to itself locally, without the router)."""
+    _, s, _ = net
+    fakers = ("runtime", "operator", "viewer")
+    got: dict[str, list[int]] = {"viewer": [], "runtime": []}
+    subs = [s[who].declare_subscriber(
+        K.pose, lambda smp, w=who: got[w].append(codec.decode_pose(smp.payload.to_bytes()).seq))
+        for who in got]
+    try:
+        time.sleep(0.3)
+        for seq, who in enumerate(fakers):
+            s[who].put(K.pose, codec.encode_pose(Pose(0.0, seq, 9.0, 9.0, 0.0)))
+        s["plant"].put(K.pose, codec.encode_pose(Pose(0.0, 10, 0.1, 0.2, 0.3)))
+        assert _wait(lambda: all(10 in v for v in got.values()))
+        time.sleep(0.2)
+        for who, seqs in got.items():
+            own = fakers.index(who)
+            assert [q for q in seqs if q != own] == [10], (who, seqs)
+    finally:
+        for sub in subs:
+            sub.undeclare()
