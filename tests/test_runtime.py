@@ -37,7 +37,7 @@ class FaultyPlant:
             real = getattr(ports, self.cut)
 
             class Gate:
-                def send(_self, value, *, t=None):  # noqa: N805 - tiny shim
+                def send(_self, value, *, t=None):
                     if clock.now() < self.cut_at:
                         return real.send(value, t=t)
                     return None
@@ -93,7 +93,7 @@ def test_waypoint_list_visited_in_order() -> None:
     cfg = load_config()
 
     async def main():
-        clock, world, plant, rt = _setup(cfg)
+        clock, world, _plant, rt = _setup(cfg)
         rt.set_waypoints([(0.3, 0.0), (0.3, 0.3)])
         await _run_until(rt, clock, 60.0, lambda: rt.mission_state != "active" and
                          clock.now() > 1.0)
@@ -112,7 +112,7 @@ def test_stale_input_brings_controlled_stop(stream: str) -> None:
     cfg = load_config()
 
     async def main():
-        clock, world, plant, rt = _setup(cfg, cut=stream, cut_at=4.0)
+        clock, world, _plant, rt = _setup(cfg, cut=stream, cut_at=4.0)
         rt.goto(2.0, 0.0)
         await _run_until(rt, clock, 7.0)
         return world.robots["r1"], rt
@@ -129,7 +129,7 @@ def test_shutdown_leaves_wheels_at_zero_mid_motion() -> None:
     cfg = load_config()
 
     async def main():
-        clock, world, plant, rt = _setup(cfg)
+        clock, _world, plant, rt = _setup(cfg)
         rt.goto(2.0, 0.0)
         await _run_until(rt, clock, 3.0)
         return plant
@@ -144,7 +144,7 @@ def test_cancellation_also_stops_wheels() -> None:
     cfg = load_config()
 
     async def main():
-        clock, world, plant, rt = _setup(cfg)
+        clock, _world, plant, rt = _setup(cfg)
         rt.goto(2.0, 0.0)
         task = asyncio.create_task(rt.run())
         await clock.sleep(3.0)
@@ -185,16 +185,18 @@ def test_estop_latches_until_reset() -> None:
 def test_set_params_validates_and_names_field() -> None:
     """Run-time parameter changes are validated; a bad one names the field."""
     cfg = load_config()
-    clock = LoopClock()
-    world = SimWorld(cfg, [], seed=1)
-    world.add_robot("r1", 0, 0, 0)
-    rt = Runtime(cfg, InProcessPlant(world, "r1", clock), clock)
-    assert rt.set_params({"controller.cruise_speed_mps": 0.03})[
-        "controller.cruise_speed_mps"] == 0.03
-    with pytest.raises(ConfigError, match="cruise_speed_mps"):
-        rt.set_params({"controller.cruise_speed_mps": -1})
-    with pytest.raises(ConfigError, match="robot.track_m"):
-        rt.set_params({"robot.track_m": 0.05})
+
+    async def main() -> None:
+        _clock, _world, _plant, rt = _setup(cfg)
+        new = rt.set_params({"controller.cruise_speed_mps": 0.03})
+        assert new["controller.cruise_speed_mps"] == 0.03
+        with pytest.raises(ConfigError, match="cruise_speed_mps"):
+            rt.set_params({"controller.cruise_speed_mps": -1})
+        with pytest.raises(ConfigError, match=r"robot\.track_m"):
+            rt.set_params({"robot.track_m": 0.05})
+        assert rt.cfg.controller.cruise_speed_mps == 0.03  # the bad change lost nothing
+
+    run_virtual(main())
 
 
 def test_obstacle_avoided_with_stop_from_sensing_path() -> None:
