@@ -1,0 +1,224 @@
+"""`virgort scenario`, `virgort batch` and `virgort demo`: the runtime against the
+in-process plant on the virtual clock — no network, no hardware, deterministic."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, print_json, progress
+from virgort.cli.harness import (
+    ScenarioResult,
+    load_and_run,
+    run_scenario,
+    scenario_config,
+    shipped_scenario,
+)
+from virgort.errors import ConfigError
+from virgort.sim.scenario import Scenario, load_scenario, randomize
+
+
+def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "scenario", parents=parents, help="run a scenario file on the virtual clock",
+        description="Run the runtime against the simulated plant on a virtual clock. "
+        "Exit 0: target reached with no contact and no tumble; 1: not; 2: bad file.",
+    )
+    p.add_argument("file", help="scenario TOML (see docs/scenarios.md)")
+    p.add_argument("--json", action="store_true", help="print the JSON summary on stdout")
+    p.add_argument("--plot", metavar="PNG", help="write a figure of the run")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=_scenario)
+
+    b = sub.add_parser(
+        "batch", parents=parents, help="repeat a scenario with random obstacle placements",
+        description="Repeat a scenario with its obstacles placed at random ahead of the "
+        "robot on its path (inside the frontal sector) and fresh noise; report rates.",
+    )
+    b.add_argument("file", help="scenario TOML")
+    b.add_argument("--runs", type=int, default=100, help="number of runs (default 100)")
+    b.add_argument("--seed", type=int, default=1, help="seed of the placements")
+    b.add_argument("--jobs", type=int, default=0, help="worker processes (0: one per core)")
+    b.add_argument("--json", action="store_true", help="JSON report on stdout")
+    b.add_argument("--failures", metavar="DIR", help="write each failed variant's TOML here")
+    b.set_defaults(func=_batch)
+
+    d = sub.add_parser(
+        "demo", parents=parents, help="both paper scenarios, a summary table and plots",
+    )
+    d.add_argument("--out", default="virgort-demo", help="folder for plots and JSON")
+    d.add_argument("--json", action="store_true", help="JSON summaries on stdout")
+    d.set_defaults(func=_demo)
+
+
+# ---------------------------------------------------------------------------- scenario
+
+
+def _scenario(args: argparse.Namespace) -> int:
+    try:
+        result = load_and_run(
+            args.file, config_file=args.config, overrides=args.overrides,
+            progress=None if args.quiet else progress,
+        )
+    except ConfigError as exc:
+        sys.stderr.write(f"virgort: error: {exc}\n")
+        return EXIT_USAGE
+    if args.plot:
+        from virgort.cli.plots import plot_scenario
+
+        plot_scenario(result, args.plot)
+    if args.json:
+        print_json(result.summary())
+    else:
+        _print_table([result])
+    return EXIT_OK if result.success else EXIT_FAIL
+
+
+def _print_table(results: list[ScenarioResult]) -> None:
+    head = (f"{'scenario':<18} {'ok':<4} {'reached':<8} {'contacts':>8} {'clear cm':>9} "
+            f"{'tumbled':<8} {'turns':<10} {'braked':<7} {'sim s':>6} {'x RT':>7}")
+    print(head)
+    print("-" * len(head))
+    for r in results:
+        s = r.summary()
+        turns = ",".join(e["turn"] for e in s["avoidance_events"]) or "-"
+        braked = ",".join("y" if e["braked"] else "n" for e in s["avoidance_events"]) or "-"
+        clear = "-" if s["min_clearance_cm"] is None else f"{s['min_clearance_cm']:.2f}"
+        print(f"{s['scenario']:<18} {'yes' if s['success'] else 'NO':<4} "
+              f"{str(s['reached_target']).lower():<8} {s['contacts']:>8} {clear:>9} "
+              f"{str(s['tumbled']).lower():<8} {turns:<10} {braked:<7} "
+              f"{s['sim_time_s']:>6.1f} {s['realtime_factor']:>7.0f}")
+
+
+# ---------------------------------------------------------------------------- batch
+
+
+def _batch_one(job: tuple[dict[str, Any], dict[str, Any], int]) -> dict[str, Any]:
+    scen_data, cfg_data, i = job
+    from virgort.config import VirgoConfig
+
+    scen = Scenario.model_validate(scen_data)
+    cfg = VirgoConfig.model_validate(cfg_data)
+    result = run_scenario(scen, cfg, name=f"run{i}")
+    s = result.summary()
+    return {
+        "run": i, "success": result.success, "reached_target": s["reached_target"],
+        "contacts": s["contacts"], "tumbled": s["tumbled"],
+        "min_clearance_cm": s["min_clearance_cm"],
+        "avoidance_events": len(s["avoidance_events"]),
+        "turns": [e["turn"] for e in s["avoidance_events"]],
+        "obstacles": [{k: ob[k] for k in ("kind", "x_m", "y_m", "size_m", "yaw_deg")}
+                      for ob in scen_data["obstacles"]],
+        "sim_time_s": s["sim_time_s"], "wall_time_s": s["wall_time_s"],
+    }
+
+
+def _batch(args: argparse.Namespace) -> int:
+    if args.runs < 1:
+        sys.stderr.write("virgort: error: --runs: must be at least 1\n")
+        return EXIT_USAGE
+    try:
+        base = load_scenario(args.file)
+        cfg = scenario_config(base, config_file=args.config, overrides=args.overrides)
+    except ConfigError as exc:
+        sys.stderr.write(f"virgort: error: {exc}\n")
+        return EXIT_USAGE
+    rng = np.random.default_rng(args.seed)
+    jobs = []
+    for i in range(args.runs):
+        variant = randomize(base, rng, sector_deg=cfg.detector.frontal_sector_deg,
+                            shell_radius_m=cfg.robot.shell_radius_m)
+        vcfg = variant.config(cfg)
+        jobs.append((variant.model_dump(mode="json"), vcfg.model_dump(mode="json"), i))
+    workers = args.jobs or min(len(jobs), os.cpu_count() or 1)
+    rows: list[dict[str, Any]] = []
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for row in pool.map(_batch_one, jobs, chunksize=4):
+                rows.append(row)
+                if len(rows) % 20 == 0:
+                    progress(f"  {len(rows)}/{len(jobs)} runs")
+    else:
+        for job in jobs:
+            rows.append(_batch_one(job))
+            if len(rows) % 20 == 0:
+                progress(f"  {len(rows)}/{len(jobs)} runs")
+    n = len(rows)
+    report = {
+        "scenario": base.name or Path(args.file).stem,
+        "runs": n,
+        "seed": args.seed,
+        "success_rate": sum(r["success"] for r in rows) / n,
+        "reached_rate": sum(r["reached_target"] for r in rows) / n,
+        "contact_rate": sum(r["contacts"] > 0 for r in rows) / n,
+        "tumble_rate": sum(r["tumbled"] for r in rows) / n,
+        "detected_rate": sum(r["avoidance_events"] > 0 for r in rows) / n,
+        "min_clearance_cm": min((r["min_clearance_cm"] for r in rows
+                                 if r["min_clearance_cm"] is not None), default=None),
+        "sim_time_s": round(sum(r["sim_time_s"] for r in rows), 2),
+        "wall_time_s": round(sum(r["wall_time_s"] for r in rows), 2),
+        "failures": [r for r in rows if not r["success"]],
+    }
+    if args.failures and report["failures"]:
+        out = Path(args.failures)
+        out.mkdir(parents=True, exist_ok=True)
+        for r in report["failures"]:
+            (out / f"run{r['run']}.json").write_text(str(r))
+    if args.json:
+        print_json(report)
+    else:
+        print(f"{report['scenario']}: {n} runs, success {report['success_rate']:.1%}, "
+              f"contact {report['contact_rate']:.1%}, tumble {report['tumble_rate']:.1%}, "
+              f"detected {report['detected_rate']:.1%}, min clearance "
+              f"{report['min_clearance_cm']} cm")
+    return EXIT_OK if report["success_rate"] == 1.0 else EXIT_FAIL
+
+
+# ---------------------------------------------------------------------------- demo
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from virgort.cli.plots import plot_scenario
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for name in ("paper_right", "paper_left"):
+        progress(f"running {name} …")
+        try:
+            r = load_and_run(shipped_scenario(name), config_file=args.config,
+                             overrides=args.overrides, progress=progress)
+        except ConfigError as exc:
+            sys.stderr.write(f"virgort: error: {exc}\n")
+            return EXIT_USAGE
+        results.append(r)
+        plot_scenario(r, out / f"{name}.png")
+        (out / f"{name}.json").write_text(_json(r.summary()))
+    if args.json:
+        print_json([r.summary() for r in results])
+    else:
+        print()
+        _print_table(results)
+        print()
+        for r in results:
+            for e in r.summary()["avoidance_events"]:
+                side = "right" if e["alpha_deg"] < 0 else "left"
+                print(f"{r.name}: obstacle at {e['alpha_deg']:+.1f}° ({side} front) at "
+                      f"t = {e['t_s']:.2f} s, speed {e['speed_at_detection_mps'] * 100:.1f} "
+                      f"cm/s → {'braked, ' if e['braked'] else ''}turned {e['turn']}")
+        print(f"\nplots and JSON in {out}/")
+    return EXIT_OK if all(r.success for r in results) else EXIT_FAIL
+
+
+def _json(obj: Any) -> str:
+    import json
+
+    return json.dumps(obj, indent=2, default=lambda o: None if isinstance(o, float) and
+                      math.isnan(o) else str(o)) + "\n"
