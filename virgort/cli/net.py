@@ -18,7 +18,7 @@ from typing import Any
 
 from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, config_from_args
 from virgort.config import VirgoConfig, with_overrides
-from virgort.errors import CommandError, ConfigError, VirgortError
+from virgort.errors import CommandError, VirgortError
 from virgort.transport import client
 from virgort.transport.session import add_session_args, open_session, zenoh_config_from_args
 
@@ -43,6 +43,8 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                        description="Run the four control tasks against the robot's plant "
                        "over Zenoh and answer remote commands under virgo/<robot>/cmd/*.")
     p.add_argument("--robot", metavar="ID", help="robot id (default: config robot_id)")
+    p.add_argument("--scenario", metavar="FILE",
+                   help="apply this scenario's config (speeds, [set]) to the runtime")
     add_session_args(p)
     p.set_defaults(func=cmd_run)
 
@@ -100,33 +102,34 @@ def _install_stop(loop: asyncio.AbstractEventLoop, on_stop: Any) -> None:
 # sim
 
 
-def _build_world(cfg: VirgoConfig, robots: list[str] | None, scenario: str | None) -> Any:
+def _build_world(cfg: VirgoConfig, robots: list[str] | None,
+                 scenario: str | None) -> tuple[VirgoConfig, Any]:
+    """The config in force (a scenario may change it) and the world to simulate."""
     from virgort.sim.world import SimWorld
 
     if scenario:
-        try:
-            from virgort.sim import scenario as scen  # written alongside the sim
-        except ImportError as exc:
-            raise ConfigError("scenario loading is not available in this build",
-                              source=scenario) from exc
-        sc = scen.load_scenario(scenario)
-        world = scen.build_world(sc, cfg) if hasattr(scen, "build_world") else sc.world(cfg)
-        if robots:
-            missing = [r for r in robots if r not in world.robots]
-            for i, rid in enumerate(missing):
-                world.add_robot(rid, 0.0, 0.15 * (i + 1), 0.0)
-        return world
+        from virgort.sim.scenario import load_scenario
+
+        if robots:  # a single-robot scenario's robot takes the first --robot id
+            cfg = with_overrides(cfg, {"robot_id": robots[0]})
+        sc = load_scenario(scenario, cfg)
+        cfg = sc.config(cfg)
+        world = sc.build_world(cfg)
+        extra = [r for r in robots or [] if r not in world.robots]
+        for i, rid in enumerate(extra):
+            world.add_robot(rid, 0.0, -0.15 * (i + 1), 0.0)
+        return cfg, world
     world = SimWorld(cfg)
     for i, rid in enumerate(robots or [cfg.robot_id]):
         # Side by side, 15 cm apart: far enough not to touch, near enough to sense.
         world.add_robot(rid, 0.0, 0.15 * i, 0.0)
-    return world
+    return cfg, world
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
+    cfg, world = _build_world(cfg, args.robot, args.scenario)
     zc = zenoh_config_from_args(cfg.zenoh, args)
-    world = _build_world(cfg, args.robot, args.scenario)
     robots = [rid for rid, r in world.robots.items() if not r.parked]
     return int(_run_loop(_sim_main(cfg, zc, world, robots, args.duration)) or 0)
 
@@ -186,6 +189,10 @@ async def _sim_main(cfg: VirgoConfig, zc: Any, world: Any, robots: list[str],
 
 def cmd_run(args: argparse.Namespace) -> int:
     cfg = _robot_cfg(args, args.robot)
+    if args.scenario:
+        from virgort.sim.scenario import load_scenario
+
+        cfg = load_scenario(args.scenario, cfg).config(cfg)
     zc = zenoh_config_from_args(cfg.zenoh, args)
     return int(_run_loop(_run_main(cfg, zc)) or 0)
 

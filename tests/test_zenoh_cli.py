@@ -1,0 +1,246 @@
+"""`virgort sim`, `virgort run` and `virgort cmd` as separate processes on loopback:
+missions complete, and killing, freezing or stopping either side ends in stopped wheels.
+Each test prints the delays it measured (run pytest with -s to see them)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from virgort.config import ZenohConfig
+from virgort.transport import codec
+from virgort.transport.keys import RobotKeys
+from virgort.transport.session import free_tcp_port, open_session
+
+pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[1]
+# Process start-up on a busy 2-core machine can starve the others for ~100 ms; the
+# runtime's input ages are relaxed here so such a hiccup does not abort the mission.
+RELAX = ["--set", "safety.sensor_max_age_s=0.3", "--set", "safety.pose_max_age_s=0.3",
+         "--set", "safety.wheels_max_age_s=0.3"]
+
+
+class Procs:
+    """sim and run processes sharing a private discovery endpoint on 127.0.0.1."""
+
+    def __init__(self, robot: str = "r1", sim_args: list[str] | None = None,
+                 run_args: list[str] | None = None):
+        self.robot = robot
+        self.port = free_tcp_port()
+        self.common = ["--set", f'zenoh.discovery_endpoint="tcp/127.0.0.1:{self.port}"']
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.start("sim", ["sim", "--robot", robot, *(sim_args or [])])
+        self.start("run", ["run", "--robot", robot, *RELAX, *(run_args or [])])
+
+    def start(self, name: str, argv: list[str]) -> None:
+        self.procs[name] = subprocess.Popen(
+            [sys.executable, "-m", "virgort", *argv, *self.common],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def cmd(self, *words: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "virgort", "cmd", "--robot", self.robot, *words,
+             *self.common], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+    def session(self) -> zenoh.Session:
+        hub = f"tcp/127.0.0.1:{self.port}"
+        return open_session(ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,)))
+
+    def close(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(p.pid, signal.SIGCONT)
+                    p.kill()
+            with contextlib.suppress(Exception):
+                p.communicate(timeout=5)
+
+
+@pytest.fixture
+def procs(request):
+    made: list[Procs] = []
+
+    def make(**kw) -> Procs:
+        p = Procs(**kw)
+        made.append(p)
+        return p
+
+    yield make
+    for p in made:
+        p.close()
+
+
+def _wait(pred, timeout: float, step: float = 0.01) -> bool:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if pred():
+            return True
+        time.sleep(step)
+    return pred()
+
+
+class Watch:
+    """Subscribe to a robot's pose, plant status, wheels, events and runtime liveliness."""
+
+    def __init__(self, session: zenoh.Session, robot: str):
+        k = RobotKeys(robot)
+        self.poses: list[tuple[float, object]] = []
+        self.status: list[tuple[float, object]] = []
+        self.wheels: list[tuple[float, object]] = []
+        self.events: list[dict] = []
+        self.runtime_alive: list[tuple[float, bool]] = []
+        now = time.monotonic
+        self._subs = [
+            session.declare_subscriber(k.pose, lambda s: self.poses.append(
+                (now(), codec.decode_pose(s.payload.to_bytes())))),
+            session.declare_subscriber(k.plant_status, lambda s: self.status.append(
+                (now(), codec.decode_plant_status(s.payload.to_bytes())))),
+            session.declare_subscriber(k.wheels, lambda s: self.wheels.append(
+                (now(), codec.decode_wheels(s.payload.to_bytes())))),
+            session.declare_subscriber(k.events, lambda s: self.events.append(
+                codec.decode_event(s.payload.to_bytes()))),
+            session.liveliness().declare_subscriber(
+                k.alive_runtime, lambda s: self.runtime_alive.append(
+                    (now(), s.kind == zenoh.SampleKind.PUT)), history=True),
+        ]
+
+    def moving(self) -> bool:
+        return bool(self.poses) and abs(self.poses[-1][1].v) > 0.01
+
+    def watchdog_stop_after(self, t0: float) -> float | None:
+        for t, st in self.status:
+            if t >= t0 and st.watchdog_stopped:
+                return t - t0
+        return None
+
+    def stopped_after(self, t0: float) -> float | None:
+        """First time after t0 the plant reports it stopped (watchdog or zero speed)."""
+        for t, p in self.poses:
+            if t >= t0 and abs(p.v) < 1e-3:
+                return t - t0
+        return None
+
+
+def _start_mission(p: Procs, w: Watch, x: str = "0.6", y: str = "0.0") -> None:
+    assert _wait(lambda: any(a for _, a in w.runtime_alive), 15), "runtime never came up"
+    r = p.cmd("goto", x, y)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert _wait(w.moving, 10), "robot never moved"
+
+
+def test_goto_then_wait_idle_reaches_target(procs):
+    """`cmd goto` then `cmd wait-idle` exits 0 with the robot within the waypoint zone."""
+    p = procs()
+    with p.session() as s:
+        w = Watch(s, "r1")
+        assert _wait(lambda: any(a for _, a in w.runtime_alive), 15)
+        t0 = time.monotonic()
+        r = p.cmd("goto", "0.15", "0.05")
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert json.loads(r.stdout)["accepted"] == "goto"
+        r = p.cmd("wait-idle", "--timeout", "40", timeout=60)
+        took = time.monotonic() - t0
+        assert r.returncode == 0, r.stdout + r.stderr
+        out = json.loads(r.stdout)
+        assert out["state"] == "reached"
+        assert abs(out["pose"]["x_m"] - 0.15) < 0.03 and abs(out["pose"]["y_m"] - 0.05) < 0.03
+        print(f"\ngoto (0.15, 0.05) reached in {took:.1f} s")
+        # SIGTERM: exit 0 within 2 s, and the last wheel command is zero.
+        t1 = time.monotonic()
+        p.procs["run"].send_signal(signal.SIGTERM)
+        rc = p.procs["run"].wait(5)
+        dt = time.monotonic() - t1
+        assert rc == 0
+        assert dt < 2.0, f"run took {dt:.2f} s to exit"
+        assert _wait(lambda: bool(w.wheels), 1)
+        last = w.wheels[-1][1]
+        assert last.left == 0.0 and last.right == 0.0
+        print(f"SIGTERM → exit 0 in {dt:.2f} s, last wheels {last.left}/{last.right}")
+
+
+def test_sigterm_mid_motion_stops_wheels(procs):
+    """SIGTERM while moving: exit 0 within 2 s and the plant's speed falls to zero."""
+    p = procs()
+    with p.session() as s:
+        w = Watch(s, "r1")
+        _start_mission(p, w)
+        t0 = time.monotonic()
+        p.procs["run"].send_signal(signal.SIGTERM)
+        rc = p.procs["run"].wait(5)
+        dt = time.monotonic() - t0
+        assert rc == 0 and dt < 2.0
+        assert _wait(lambda: w.stopped_after(t0) is not None, 2)
+        assert w.wheels[-1][1].is_stop
+        print(f"\nSIGTERM mid-motion: exit in {dt:.2f} s, plant stopped after "
+              f"{w.stopped_after(t0):.3f} s")
+
+
+def test_sigkill_runtime_plant_watchdog_stops(procs):
+    """SIGKILL the runtime mid-motion: the plant's watchdog stops the wheels within 250 ms."""
+    p = procs()
+    with p.session() as s:
+        w = Watch(s, "r1")
+        _start_mission(p, w)
+        t0 = time.monotonic()
+        p.procs["run"].kill()
+        assert _wait(lambda: w.watchdog_stop_after(t0) is not None, 2)
+        dt = w.watchdog_stop_after(t0)
+        assert _wait(lambda: any(not a for t, a in w.runtime_alive if t >= t0), 2)
+        gone = next(t for t, a in w.runtime_alive if t >= t0 and not a) - t0
+        print(f"\nSIGKILL: plant watchdog stop after {dt * 1e3:.0f} ms, runtime "
+              f"liveliness lost after {gone * 1e3:.0f} ms")
+        assert dt < 0.25
+
+
+def test_sigstop_runtime_stops_within_1_5_s(procs):
+    """SIGSTOP the runtime mid-motion: the wheels stop (watchdog) and its liveliness goes
+    within ~1.5 s (the lowered lease)."""
+    p = procs()
+    with p.session() as s:
+        w = Watch(s, "r1")
+        _start_mission(p, w)
+        t0 = time.monotonic()
+        p.procs["run"].send_signal(signal.SIGSTOP)
+        try:
+            assert _wait(lambda: w.watchdog_stop_after(t0) is not None, 2)
+            assert _wait(lambda: any(not a for t, a in w.runtime_alive if t >= t0), 3)
+        finally:
+            p.procs["run"].send_signal(signal.SIGCONT)
+        dt = w.watchdog_stop_after(t0)
+        gone = next(t for t, a in w.runtime_alive if t >= t0 and not a) - t0
+        print(f"\nSIGSTOP: plant watchdog stop after {dt * 1e3:.0f} ms, runtime "
+              f"liveliness lost after {gone * 1e3:.0f} ms")
+        assert dt < 1.5
+        assert gone < 1.5
+
+
+def test_plant_killed_runtime_reports_safe_stop(procs):
+    """Killing the sim mid-motion: the runtime commands zero, reports a safe stop with its
+    reason in status, and publishes a plant_link event."""
+    p = procs()
+    with p.session() as s:
+        w = Watch(s, "r1")
+        _start_mission(p, w)
+        t0 = time.monotonic()
+        p.procs["sim"].kill()
+        assert _wait(lambda: any(e.get("type") == "plant_link" and e.get("alive") is False
+                                 for e in w.events), 3)
+        seen = time.monotonic() - t0
+        assert _wait(lambda: bool(w.wheels) and w.wheels[-1][1].is_stop, 3)
+        r = p.cmd("status", "--json")
+        assert r.returncode == 0, r.stderr
+        st = json.loads(r.stdout)["data"]
+        assert st["link_ok"] is False
+        assert st["safe_stop"], st
+        print(f"\nplant killed: runtime saw it after ≤{seen * 1e3:.0f} ms; "
+              f"safe_stop={st['safe_stop']!r}")
