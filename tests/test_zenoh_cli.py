@@ -244,3 +244,33 @@ def test_plant_killed_runtime_reports_safe_stop(procs):
         assert st["safe_stop"], st
         print(f"\nplant killed: runtime saw it after ≤{seen * 1e3:.0f} ms; "
               f"safe_stop={st['safe_stop']!r}")
+
+
+@pytest.mark.parametrize("name", ["paper_right"])
+def test_paper_scenario_over_zenoh(procs, name):
+    """The paper's scenario in real time over Zenoh: target reached, no contact, no tumble."""
+    scen = str(ROOT / "config" / "scenarios" / f"{name}.toml")
+    p = procs(sim_args=["--scenario", scen], run_args=["--scenario", scen])
+    from virgort.sim.scenario import load_scenario
+
+    plan = load_scenario(scen).plans()[0]
+    words = [f"{c}" for wp in plan.waypoints for c in (wp.x_m, wp.y_m)]
+    with p.session() as s:
+        w = Watch(s, "r1")
+        assert _wait(lambda: any(a for _, a in w.runtime_alive), 15)
+        t0 = time.monotonic()
+        r = p.cmd("waypoints", *words)
+        assert r.returncode == 0, r.stdout + r.stderr
+        r = p.cmd("wait-idle", "--timeout", "60", timeout=90)
+        took = time.monotonic() - t0
+        assert r.returncode == 0, r.stdout + r.stderr
+        avoid = [e for e in w.events if e.get("type") == "transition"
+                 and e.get("intermediate")]
+        p.procs["sim"].send_signal(signal.SIGTERM)
+        _, err = p.procs["sim"].communicate(timeout=5)
+    summary = json.loads(err.strip().splitlines()[-1].split("virgort sim: ", 1)[1])["r1"]
+    print(f"\n{name} over Zenoh: reached in {took:.1f} s, contacts {summary['contacts']}, "
+          f"tumbled {summary['tumbled']}, min clearance {summary['min_clearance_m']:.3f} m, "
+          f"detours {len(avoid)}")
+    assert summary["contacts"] == 0
+    assert summary["tumbled"] is False
