@@ -5,6 +5,8 @@ the plant can publish what the robot measures; everyone authenticated can watch.
 from __future__ import annotations
 
 import asyncio
+import shutil
+import subprocess
 import threading
 import time
 from pathlib import Path
@@ -176,3 +178,73 @@ def test_only_plant_publishes_state_and_viewer_reads_it(net):
     finally:
         for sub in subs:
             sub.undeclare()
+
+
+def _tls_conf(name: str, certs: Path, endpoint: str) -> zenoh.Config:
+    conf = zenoh.Config.from_file(str(ZDIR / name))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    tls = "transport/link/tls/"
+    conf.insert_json5(tls + "root_ca_certificate", f'"{certs / "ca.pem"}"')
+    if name.startswith("router"):
+        conf.insert_json5("listen/endpoints", f'["{endpoint}"]')
+        conf.insert_json5(tls + "listen_private_key", f'"{certs / "router.key"}"')
+        conf.insert_json5(tls + "listen_certificate", f'"{certs / "router.pem"}"')
+    else:
+        who = name.removeprefix("client-tls-").removesuffix(".json5")
+        conf.insert_json5("connect/endpoints", f'["{endpoint}"]')
+        conf.insert_json5(tls + "connect_private_key", f'"{certs / (who + ".key")}"')
+        conf.insert_json5(tls + "connect_certificate", f'"{certs / (who + ".pem")}"')
+        conf.insert_json5("connect/timeout_ms", "2000")
+    return conf
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl command")
+def test_mutual_tls_router_roles(tmp_path):
+    """Over mTLS with certificates from make-certs.sh: the operator's certificate may
+    command, the viewer's may not, and a client with no certificate gets no session."""
+    certs = tmp_path / "certs"
+    subprocess.run(["bash", str(ZDIR / "make-certs.sh"), str(certs)], check=True,
+                   capture_output=True, timeout=60)
+    ep = f"tls/127.0.0.1:{free_tcp_port()}"
+    loop = asyncio.new_event_loop()
+    th = threading.Thread(target=loop.run_forever, daemon=True)
+    th.start()
+    opened: list[zenoh.Session] = []
+    try:
+        opened.append(zenoh.open(_tls_conf("router-tls.json5", certs, ep)))
+        s = {}
+        for who in ("runtime", "operator", "viewer"):
+            s[who] = zenoh.open(_tls_conf(f"client-tls-{who}.json5", certs, ep))
+            opened.append(s[who])
+        fake = Fake()
+        server = CommandServer(s["runtime"], "r1", fake, CommandsConfig(), loop)
+        rep = None
+        for _ in range(30):
+            try:
+                rep = client.call(s["operator"], "r1", "goto", {"x_m": 0.2, "y_m": 0.0},
+                                  timeout_s=1.0)
+                break
+            except CommandError:
+                time.sleep(0.1)
+        assert rep is not None and rep["ok"] is True
+        assert fake.calls == [("goto", 0.2, 0.0)]
+        with pytest.raises(CommandError, match="no reply"):
+            client.call(s["viewer"], "r1", "goto", {"x_m": 0.5, "y_m": 0.0}, timeout_s=1.0)
+        assert len(fake.calls) == 1
+        anon = zenoh.Config.from_file(str(ZDIR / "client-tls-viewer.json5"))
+        anon.insert_json5("scouting/multicast/enabled", "false")
+        anon.insert_json5("connect/endpoints", f'["{ep}"]')
+        anon.insert_json5("transport/link/tls/root_ca_certificate", f'"{certs / "ca.pem"}"')
+        anon.insert_json5("transport/link/tls/connect_private_key", "null")
+        anon.insert_json5("transport/link/tls/connect_certificate", "null")
+        anon.insert_json5("transport/link/tls/enable_mtls", "false")
+        anon.insert_json5("connect/timeout_ms", "1000")
+        with pytest.raises(zenoh.ZError):
+            zenoh.open(anon).close()
+        server.close()
+    finally:
+        for sess in reversed(opened):
+            sess.close()
+        loop.call_soon_threadsafe(loop.stop)
+        th.join(2)
+        loop.close()
