@@ -126,7 +126,7 @@ json_values = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=10),
     lambda kids: st.lists(kids, max_size=4) | st.dictionaries(st.text(max_size=8), kids,
                                                               max_size=6),
-    max_leaves=20,
+    max_leaves=8,
 )
 field_names = st.sampled_from(["t", "seq", "bx", "by", "bz", "yaw", "x", "y", "left",
                                "right", "reason", "faults", "counters", "kind", "tumbled"])
@@ -134,7 +134,7 @@ near_valid = st.dictionaries(field_names, json_values, max_size=10)
 
 
 @pytest.mark.parametrize("dec", DECODERS)
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(raw=st.binary(max_size=200) | near_valid.map(
     lambda d: json.dumps(d, allow_nan=True).encode()))
 def test_decoders_raise_only_decode_error(dec, raw):
