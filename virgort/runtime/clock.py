@@ -49,8 +49,14 @@ class MonotonicClock:
 class LoopClock:
     """Time of the running event loop; on a `VirtualTimeLoop` this is virtual time."""
 
+    def __init__(self) -> None:
+        self._loop: asyncio.AbstractEventLoop | None = None
+
     def now(self) -> float:
-        return asyncio.get_running_loop().time()
+        loop = self._loop
+        if loop is None or loop.is_closed():
+            loop = self._loop = asyncio.get_running_loop()
+        return loop.time()
 
     async def sleep_until(self, deadline: float) -> None:
         delay = deadline - self.now()
@@ -70,6 +76,7 @@ class _VirtualSelector(selectors.BaseSelector):
     def __init__(self, loop: VirtualTimeLoop):
         self._real = selectors.DefaultSelector()
         self._loop = loop
+        self._n = 0
 
     def register(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
         return self._real.register(fileobj, events, data)
@@ -80,13 +87,22 @@ class _VirtualSelector(selectors.BaseSelector):
     def modify(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
         return self._real.modify(fileobj, events, data)
 
+    # Polling the real descriptors costs a system call; doing it on every loop
+    # iteration would dominate a fast simulation, so poll every few iterations (a
+    # thread's wake-up then waits at most that many iterations; virtual runs are meant
+    # to be single-threaded anyway, and their order does not depend on this).
+    POLL_EVERY = 16
+
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
-        ready = self._real.select(0)
-        if ready:
-            return ready
         if timeout is None:
             # Nothing scheduled in virtual time: only another thread can wake us.
             return self._real.select(None)
+        self._n += 1
+        if self._n >= self.POLL_EVERY:
+            self._n = 0
+            ready = self._real.select(0)
+            if ready:
+                return ready
         if timeout > 0:
             self._loop._virtual_now += timeout
         return []
