@@ -1,0 +1,327 @@
+"""The obstacle detector (paper §2.3): calibrated field = sample − moving reference.
+
+The sensing task feeds it one `MagSample` at a time and publishes the `Detection` it
+returns; it owns no clock and does no I/O. Design and figures: docs/detector.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from virgort.config import DetectorConfig
+from virgort.messages import Detection, MagSample
+
+UT = 1e-6  # tesla per microtesla
+CM = 1e-2  # metre per centimetre
+
+
+# ---------------------------------------------------------------------------
+# Pure laws
+
+
+def approach_angle(dbx: float, dby: float) -> float:
+    """Bearing of the obstacle in the body frame from the calibrated field, rad.
+
+    With both N faces inward the distortion points from the sensor toward the
+    obstacle (design.md), so its direction is the bearing (paper eq. 2).
+    """
+    return math.atan2(dby, dbx)
+
+
+def distance_from_magnitude(mag_t: float, k_ut_cmn: float, n: float) -> float | None:
+    """Invert |ΔB| = k·D^-n (paper eq. 6): distance sensor → obstacle, m.
+
+    None when the magnitude carries no distance (zero, negative or not finite).
+    """
+    if not (mag_t > 0.0 and math.isfinite(mag_t)):
+        return None
+    return (k_ut_cmn / (mag_t / UT)) ** (1.0 / n) * CM
+
+
+def split_earth(
+    w: float, s: complex, m: complex, p: complex, prior: complex, weight: float
+) -> complex:
+    """World-frame horizontal Earth field E from weighted sums of the model
+    m_k = o + u_k·E (u_k = e^{-iψ_k}, o body-fixed), regularised toward `prior`.
+
+    The sums are w = Σw_k, s = Σw_k·u_k, m = Σw_k·m_k, p = Σw_k·conj(u_k)·m_k. The
+    denominator minus `weight` is the yaw spread seen, in samples: without spread
+    the data cannot tell o from E, and the prior decides (`weight` > 0 keeps it finite).
+    """
+    if w <= 0.0:
+        return prior
+    spread = w - (s.real * s.real + s.imag * s.imag) / w
+    return (p - s.conjugate() * m / w + weight * prior) / (max(spread, 0.0) + weight)
+
+
+def earth_uncertainty(
+    w: float, s: complex, bound: float, weight: float, noise: float
+) -> float:
+    """A bound on the error of `split_earth`'s result, T: the prior's share of its own
+    error bound plus three standard errors of the noise over the yaw spread seen."""
+    spread = max(w - (s.real * s.real + s.imag * s.imag) / w, 0.0) if w > 0.0 else 0.0
+    total = spread + weight
+    return bound * weight / total + 3.0 * noise / math.sqrt(total)
+
+
+# ---------------------------------------------------------------------------
+# The stateful detector
+
+
+@dataclass(frozen=True, slots=True)
+class DetectorStats:
+    """Counters of one detector since construction or `reset()`."""
+
+    samples: int  # samples evaluated
+    rejected: int  # non-finite samples ignored
+    flags: int  # flags raised
+    forced_admits: int  # samples admitted only because the hold lasted too long
+    rebases: int  # references dropped because a flag lasted too long
+    yaw_spread: float  # yaw spread behind the Earth-field split, samples
+
+
+class Detector:
+    """Moving-reference obstacle detector for one robot, fed one sample at a time.
+
+    The reference predicts the obstacle-free field at the current yaw as
+    body-fixed part + e^{-iψ}·E: E (the Earth's horizontal field, world frame) comes
+    from a long-memory least-squares split, the body-fixed part from a lagged window.
+    Samples enter the window only after `lag_samples` newer ones, and only if they
+    were neither flagged nor above `admit_ut` when they arrived.
+    """
+
+    def __init__(self, cfg: DetectorConfig):
+        self.cfg = cfg
+        self._window_n = cfg.window_samples
+        self._lag_n = cfg.lag_samples
+        self._smooth_n = cfg.smooth_samples
+        self._alpha_n = cfg.alpha_samples
+        self._threshold = cfg.threshold_ut * UT
+        self._release = cfg.release_ut * UT
+        self._admit = cfg.admit_ut * UT
+        self._sector = math.radians(cfg.frontal_sector_deg)
+        self._vertical = cfg.vertical_axis
+        self._max_field = cfg.max_field_ut * UT
+        self._compensate = cfg.compensate_yaw
+        prior = cfg.earth_prior_ut or (0.0, 0.0)
+        self._prior = complex(prior[0], prior[1]) * UT
+        self._prior_weight = cfg.earth_prior_weight_samples
+        self._forget = 1.0 - 1.0 / cfg.earth_memory_samples
+        self._earth_bound = cfg.earth_bound_ut * UT
+        self._noise = cfg.noise_ut * UT
+        self.reset()
+
+    # -- state ----------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget everything, the Earth-field split included; warm up again."""
+        self._clear_reference()
+        # Earth-field split: exponentially forgotten sums (see `split_earth`).
+        self._sw = 0.0
+        self._su = 0j
+        self._sm = 0j
+        self._sp = 0j
+        self._earth = self._prior if self._compensate else 0j
+        self._earth_unc = self._earth_bound if self._compensate else 0.0
+        self._samples = 0
+        self._rejected = 0
+        self._flags = 0
+        self._forced = 0
+        self._rebases = 0
+
+    def _clear_reference(self) -> None:
+        # Window entries are (m, u, bz): horizontal field as complex, e^{-iψ}, vertical.
+        self._window: deque[tuple[complex, complex, float]] = deque()
+        self._win_m = 0j
+        self._win_u = 0j
+        self._win_z = 0.0
+        self._since_resum = 0
+        # Lag entries are (m, u, bz, admissible, clean).
+        self._lag: deque[tuple[complex, complex, float, bool, bool]] = deque()
+        # Short histories of the calibrated value, summed afresh each time (a few
+        # values; running sums would keep the rounding of one absurd reading).
+        self._smooth: deque[complex] = deque()
+        self._smooth_z: deque[float] = deque()
+        self._al: deque[complex] = deque()
+        self._flagged = False
+        self._run = 0
+        self._flag_len = 0
+        self._held = 0
+        self._last = (0.0, 0.0, None)  # alpha, magnitude, distance of the last verdict
+
+    @property
+    def warmed_up(self) -> bool:
+        """True once the reference window is full; no flag is raised before."""
+        return len(self._window) >= self._window_n
+
+    @property
+    def flagged(self) -> bool:
+        return self._flagged
+
+    @property
+    def earth_estimate(self) -> tuple[float, float]:
+        """Current estimate of the horizontal Earth field in the world frame (x, y), T."""
+        return (self._earth.real, self._earth.imag)
+
+    @property
+    def stats(self) -> DetectorStats:
+        spread = self._sw - abs(self._su) ** 2 / self._sw if self._sw > 0 else 0.0
+        return DetectorStats(
+            self._samples, self._rejected, self._flags, self._forced, self._rebases, spread
+        )
+
+    # -- the update -------------------------------------------------------------
+
+    def update(self, s: MagSample) -> Detection:
+        """Evaluate one sample and return the verdict for it.
+
+        A sample with a non-finite field or yaw is ignored (counted in
+        `stats.rejected`); the verdict returned for it repeats the last one.
+        """
+        bx, by, bz, yaw = s.bx, s.by, s.bz, s.yaw
+        lim = self._max_field
+        # `not (a <= b)` is also true for NaN; an absurd reading would ruin the sums.
+        if not (
+            abs(bx) <= lim and abs(by) <= lim and abs(bz) <= lim and math.isfinite(yaw)
+        ):
+            self._rejected += 1
+            alpha, mag, dist = self._last
+            return Detection(s.t, s.seq, self._flagged, alpha, mag, dist)
+        self._samples += 1
+        m = complex(bx, by)
+        u = complex(math.cos(yaw), -math.sin(yaw))
+        earth = self._earth
+
+        # Calibrated value against the reference predicted at this yaw.
+        n = len(self._window)
+        if n:
+            inv = 1.0 / n
+            c = m - ((self._win_m - earth * self._win_u) * inv + u * earth)
+            cz = bz - self._win_z * inv
+            # How far the reference extrapolates in yaw, times what E may still be
+            # wrong by: the error a turn can make before the split is known.
+            margin = self._earth_unc * abs(u - self._win_u * inv)
+        else:
+            c, cz, margin = 0j, 0.0, 0.0
+
+        # Short moving average of the calibrated vector (noise before thresholding).
+        sm = self._smooth
+        sm.append(c)
+        if len(sm) > self._smooth_n:
+            sm.popleft()
+        ch = sum(sm, 0j) / len(sm)
+        smz = self._smooth_z
+        smz.append(cz)
+        if len(smz) > self._smooth_n:
+            smz.popleft()
+        chz = sum(smz) / len(smz)
+        mag = math.hypot(ch.real, ch.imag, chz) if self._vertical else abs(ch)
+        # The bearing is read off a longer average than the magnitude: near the
+        # threshold noise turns the direction far more than it changes the length.
+        al = self._al
+        al.append(c)
+        if len(al) > self._alpha_n:
+            al.popleft()
+        al_h = sum(al, 0j)
+        alpha = math.atan2(al_h.imag, al_h.real)
+
+        warm = n >= self._window_n
+        if warm:
+            self._decide(mag, alpha, margin)
+        flagged = self._flagged
+
+        # Where this sample goes: held out while flagged or still well above noise
+        # (so the tail of an obstacle is never averaged into the reference, which
+        # would make a phantom pointing the other way once the obstacle is gone).
+        admissible = not flagged and mag < self._admit
+        if not warm:
+            admissible = True
+        elif not admissible and not flagged:
+            self._held += 1
+            if self._held > self._cfg_hold:
+                admissible = True
+                self._forced += 1
+        else:
+            self._held = 0
+        clean = not flagged and mag < self._threshold + margin
+        lag = self._lag
+        lag.append((m, u, bz, admissible, clean))
+        if not warm:
+            while lag:
+                self._admit_entry(*lag.popleft())
+        elif len(lag) > self._lag_n:
+            self._admit_entry(*lag.popleft())
+
+        dist = None
+        if flagged:
+            dist = distance_from_magnitude(mag, self.cfg.fit_k_ut_cm3, self.cfg.fit_n)
+        self._last = (alpha, mag, dist)
+        return Detection(s.t, s.seq, flagged, alpha, mag, dist)
+
+    @property
+    def _cfg_hold(self) -> int:
+        return self.cfg.hold_max_samples
+
+    def _decide(self, mag: float, alpha: float, margin: float) -> None:
+        """Hysteresis, minimum run and frontal gating on the smoothed magnitude;
+        `margin` raises the threshold by what the yaw compensation may still get wrong."""
+        if self._flagged:
+            self._flag_len += 1
+            # While the split is unknown a turn alone can look like an obstacle, so
+            # the flag is not held by what the margin may explain (else it sticks).
+            if mag < self._release + margin:
+                self._flagged = False
+                self._run = 0
+            elif self._flag_len > self.cfg.max_flag_samples:
+                # A "flag" this long is a lasting change of the background (the robot
+                # was moved, a magnet shifted), not an obstacle: start again.
+                self._rebases += 1
+                self._clear_reference()
+            return
+        if mag >= self._threshold + margin and abs(alpha) <= self._sector:
+            self._run += 1
+            if self._run >= self.cfg.min_run:
+                self._flagged = True
+                self._flags += 1
+                self._flag_len = 0
+                # The lagged samples saw the obstacle's onset: never let them in.
+                self._lag.clear()
+        else:
+            self._run = 0
+
+    def _admit_entry(
+        self, m: complex, u: complex, bz: float, admissible: bool, clean: bool
+    ) -> None:
+        if clean and self._compensate:
+            f = self._forget
+            self._sw = f * self._sw + 1.0
+            self._su = f * self._su + u
+            self._sm = f * self._sm + m
+            self._sp = f * self._sp + u.conjugate() * m
+            self._earth = split_earth(
+                self._sw, self._su, self._sm, self._sp, self._prior, self._prior_weight
+            )
+            self._earth_unc = earth_uncertainty(
+                self._sw, self._su, self._earth_bound, self._prior_weight, self._noise
+            )
+        if not admissible:
+            return
+        win = self._window
+        win.append((m, u, bz))
+        self._win_m += m
+        self._win_u += u
+        self._win_z += bz
+        if len(win) > self._window_n:
+            om, ou, oz = win.popleft()
+            self._win_m -= om
+            self._win_u -= ou
+            self._win_z -= oz
+        self._since_resum += 1
+        if self._since_resum >= 4 * self._window_n:
+            # Running sums drift by rounding; re-add them now and then.
+            self._since_resum = 0
+            self._win_m = sum((e[0] for e in win), 0j)
+            self._win_u = sum((e[1] for e in win), 0j)
+            self._win_z = math.fsum(e[2] for e in win)
