@@ -274,3 +274,24 @@ def test_paper_scenario_over_zenoh(procs, name):
           f"detours {len(avoid)}")
     assert summary["contacts"] == 0
     assert summary["tumbled"] is False
+
+
+def test_sim_serves_several_robots_and_exits_on_sigint():
+    """One `virgort sim --robot a --robot b` serves both robots' keys; SIGINT → exit 0."""
+    port = free_tcp_port()
+    common = ["--set", f'zenoh.discovery_endpoint="tcp/127.0.0.1:{port}"']
+    proc = subprocess.Popen([sys.executable, "-m", "virgort", "sim", "--robot", "a",
+                             "--robot", "b", *common], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        hub = f"tcp/127.0.0.1:{port}"
+        with open_session(ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,))) as s:
+            wa, wb = Watch(s, "a"), Watch(s, "b")
+            assert _wait(lambda: len(wa.poses) > 5 and len(wb.poses) > 5, 15)
+            ya = wa.poses[-1][1].y
+            yb = wb.poses[-1][1].y
+            assert abs(ya - yb) > 0.1  # two distinct balls, side by side
+    finally:
+        proc.send_signal(signal.SIGINT)
+        rc = proc.wait(5)
+    assert rc == 0

@@ -5,6 +5,7 @@ the plant can publish what the robot measures; everyone authenticated can watch.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import shutil
 import subprocess
 import threading
@@ -248,3 +249,45 @@ def test_mutual_tls_router_roles(tmp_path):
         loop.call_soon_threadsafe(loop.stop)
         th.join(2)
         loop.close()
+
+
+def test_plant_link_through_secured_router(net):
+    """Through the ACL router, the runtime's ZenohPlant sees the plant's liveliness and
+    samples, and the plant receives the runtime's wheel commands."""
+    from virgort.runtime.clock import MonotonicClock
+    from virgort.runtime.plant import PlantPorts
+    from virgort.transport.plant_server import PlantServer
+    from virgort.transport.zenoh_plant import ZenohPlant
+
+    _, s, _ = net
+    got: list[WheelCommand] = []
+    server = PlantServer(s["plant"], "r9")
+    server.on_wheels(got.append)
+
+    async def main():
+        plant = ZenohPlant(s["runtime"], "r9")
+        ports = PlantPorts.create(MonotonicClock())
+        task = asyncio.create_task(plant.run(ports))
+        try:
+            for _ in range(300):
+                if plant.link_ok() and server.runtime_alive:
+                    break
+                await asyncio.sleep(0.01)
+            assert plant.link_ok() and server.runtime_alive
+            for i in range(300):
+                server.publish_pose(Pose(0.0, i, 0.1, 0.0, 0.0))
+                plant.command_wheels(WheelCommand(0.0, i, 0.01, 0.01, "t"))
+                if ports.pose.peek() is not None and got:
+                    break
+                await asyncio.sleep(0.01)
+            assert ports.pose.peek() is not None and got
+        finally:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+            plant.close()
+
+    try:
+        asyncio.run(main())
+    finally:
+        server.close()
