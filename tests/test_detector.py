@@ -256,12 +256,15 @@ def test_every_frontal_approach_flags_before_contact(noise_ut):
     for bearing_deg in (-45, -20, 0, 20, 45):
         for speed in (0.02, 0.04, 0.06):
             world = World.random(rng)
-            d, alpha, _ = approach(default_detector(), world, rng, bearing=math.radians(
-                bearing_deg), speed=speed, noise_ut=noise_ut)
+            det = default_detector()
+            d, alpha, _ = approach(det, world, rng, bearing=math.radians(bearing_deg),
+                                   speed=speed, noise_ut=noise_ut)
             assert d is not None and d > 0.03, (bearing_deg, speed)
-            # Bound: at the threshold (25 µT) the 8-sample mean has σ ≈ noise/√8 per
-            # axis, so the bearing's 1σ is about noise/(25·√8) rad; allow 4σ + 3°.
-            tol = 3.0 + 4 * math.degrees(noise_ut / (25.0 * math.sqrt(8)))
+            # Bound: at the threshold (25 µT) the α average over N samples has σ ≈
+            # noise/√N per axis, so the bearing's 1σ is about noise/(25·√N) rad;
+            # allow 4σ + 3°.
+            sigma = noise_ut / (25.0 * math.sqrt(det.cfg.alpha_samples))
+            tol = 3.0 + 4 * math.degrees(sigma)
             assert abs(math.degrees(alpha) - bearing_deg) < tol
 
 

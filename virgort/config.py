@@ -82,10 +82,10 @@ class DetectorConfig(Section):
         description="Newest samples kept out of the reference window, samples.",
     )
     smooth_samples: int = Field(
-        4, ge=1, le=100, description="Samples averaged before thresholding (noise), samples."
+        6, ge=1, le=100, description="Samples averaged before thresholding (noise), samples."
     )
     alpha_samples: int = Field(
-        8, ge=1, le=1000,
+        16, ge=1, le=1000,
         description="Samples averaged for the reported approach angle α, samples.",
     )
     threshold_ut: float = Field(
