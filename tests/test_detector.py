@@ -18,12 +18,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from virgort.config import DetectorConfig, VirgoConfig
-from virgort.detector import (
-    Detector,
-    approach_angle,
-    distance_from_magnitude,
-    split_earth,
-)
+from virgort.detector import Detector, earth_uncertainty, split_earth
+from virgort.magnetics import inverse
 from virgort.messages import MagSample
 
 UT = 1e-6
@@ -154,31 +150,6 @@ def default_detector(**over) -> Detector:
 # Pure laws: tables
 
 
-@pytest.mark.parametrize(
-    ("dbx", "dby", "alpha_deg"),
-    [(1.0, 0.0, 0.0), (1.0, 1.0, 45.0), (1.0, -1.0, -45.0), (0.0, 2.0, 90.0), (-1.0, 0.0, 180.0)],
-)
-def test_approach_angle_table(dbx, dby, alpha_deg):
-    """The bearing is atan2(ΔBy, ΔBx): right-front obstacles come out negative."""
-    assert math.degrees(approach_angle(dbx, dby)) == pytest.approx(alpha_deg)
-
-
-@pytest.mark.parametrize(
-    ("mag_ut", "k", "n", "d_cm"),
-    [(5200.0, 5200.0, 3.0, 1.0), (5200.0 / 27.0, 5200.0, 3.0, 3.0), (25.0, 5200.0, 3.0, 5.925),
-     (100.0, 400.0, 2.0, 2.0)],
-)
-def test_distance_from_magnitude_table(mag_ut, k, n, d_cm):
-    """D = (k/|ΔB|)^(1/n), with k in µT·cm^n, returned in metres."""
-    assert distance_from_magnitude(mag_ut * UT, k, n) == pytest.approx(d_cm / 100, rel=1e-3)
-
-
-@pytest.mark.parametrize("mag", [0.0, -1e-6, math.inf, math.nan])
-def test_distance_meaningless_is_none(mag):
-    """No distance comes out of a zero, negative or non-finite magnitude."""
-    assert distance_from_magnitude(mag, 5200.0, 3.0) is None
-
-
 def test_split_earth_recovers_both_parts():
     """With yaw spread the least-squares split returns the world-fixed field exactly."""
     o, e = complex(120e-6, -80e-6), complex(20e-6, 35e-6)
@@ -198,6 +169,21 @@ def test_split_earth_without_spread_keeps_prior():
     w, s, m, p = 10.0, 10 * u, 10 * meas, 10 * u.conjugate() * meas
     prior = complex(3e-5, -1e-5)
     assert abs(split_earth(w, s, m, p, prior=prior, weight=5.0) - prior) < 1e-15
+
+
+@pytest.mark.parametrize(
+    ("spread", "bound_ut", "weight", "noise_ut", "expect_ut"),
+    [(0.0, 60.0, 40.0, 10.0, 60.0 + 30.0 / math.sqrt(40.0)),
+     (360.0, 60.0, 40.0, 10.0, 6.0 + 30.0 / 20.0),
+     (3960.0, 0.0, 40.0, 0.0, 0.0)],
+)
+def test_earth_uncertainty_table(spread, bound_ut, weight, noise_ut, expect_ut):
+    """The split's error bound is the prior's share of its bound plus 3 noise σ/√spread."""
+    # Two clusters of equal size at yaws 90° apart have spread = w/2.
+    w = 2.0 * spread
+    u = 0.5 * w * (1 + 0j) + 0.5 * w * (0 - 1j)
+    got = earth_uncertainty(w, u, bound_ut * UT, weight, noise_ut * UT)
+    assert got == pytest.approx(expect_ut * UT)
 
 
 def test_config_rejects_admit_above_threshold():
@@ -275,7 +261,7 @@ def test_detection_reports_distance_when_flagged():
                          noise_ut=3.0)
     assert out is not None and out.distance is not None
     assert out.distance == pytest.approx(
-        distance_from_magnitude(out.magnitude, K_UT_CM3, 3.0))
+        inverse.distance_from_magnitude(out.magnitude, inverse.k_si(K_UT_CM3, 3.0), 3.0))
     assert 0.03 < out.distance < 0.10
 
 
@@ -349,15 +335,72 @@ def test_leaving_obstacle_makes_no_phantom(bearing_deg):
     assert after and not any(o.flagged for o in after)
 
 
+def test_correct_prior_compensates_the_first_turn():
+    """With the Earth field given as a prior the very first turn leaves |ΔB| at noise."""
+    rng = np.random.default_rng(9)
+    world = World.random(rng)
+    det = default_detector(earth_prior_ut=(world.earth[0] / UT, world.earth[1] / UT))
+    yaw = np.concatenate([np.zeros(200), np.linspace(0, math.pi / 2, 97), np.full(100, 1.5708)])
+    mags = [det.update(smp).magnitude for smp in samples(world.field(yaw), yaw, 3.0, rng)]
+    assert max(mags[150:]) < 10 * UT
+
+
+def test_unknown_split_first_turn_is_large_but_not_flagged():
+    """Without a prior the first turn mispredicts by tens of µT, and still raises no flag
+    (the threshold allows for the unknown split), while the same turn with the split
+    known is quiet: the margin is what keeps the cold detector silent."""
+    rng = np.random.default_rng(9)
+    world = World(np.array([150e-6, -80e-6, 40e-6]), np.array([45e-6, 0.0, -40e-6]))
+    det = default_detector()
+    yaw = np.concatenate([np.zeros(200), np.linspace(0, math.pi / 2, 97), np.full(300, 1.5708)])
+    outs = [det.update(smp) for smp in samples(world.field(yaw), yaw, 1.0, rng)]
+    assert max(o.magnitude for o in outs) > 30 * UT
+    assert not any(o.flagged for o in outs)
+
+
+def test_box_model_approach_flags_with_the_real_assembly():
+    """Driving at an 8 cm steel cube (magnetics box model, real assembly offset) flags
+    before contact with α within 5° of the true bearing of the nearest point."""
+    from virgort.config import MagnetsConfig
+    from virgort.magnetics import assembly, obstacles
+
+    asm = assembly.SensorAssembly.from_config(MagnetsConfig(misalignment_deg=2.0))
+    offset = np.asarray(asm.field_at_sensor(), dtype=float).reshape(3)
+    rng = np.random.default_rng(12)
+    for bearing_deg in (-30.0, 0.0, 30.0):
+        b = math.radians(bearing_deg)
+        world = World(offset, np.array([35e-6, 10e-6, -40e-6]))
+        # The heading line meets the face 18 cm ahead; the face normal is at `b`.
+        centre0 = np.array([0.18, 0.0]) + 0.04 * np.array([math.cos(b), math.sin(b)])
+        det = default_detector()
+        hit = None
+        for i in range(int(8 * HZ)):
+            moved = max(0.0, (i - 2 * HZ) / HZ * 0.04)
+            centre = centre0 - np.array([moved, 0.0])
+            dist, alpha_true, _ = obstacles.box_geometry(centre, 0.08, b)
+            if dist < 0.03:
+                break
+            extra = obstacles.box_distortion(asm, centre, 0.08, b)
+            m = world.field(np.array([0.2]))[0] + extra + rng.normal(0, 3e-6, 3)
+            out = det.update(MagSample(i / HZ, i, *map(float, m), 0.2))
+            if out.flagged:
+                hit = (dist, out.alpha, alpha_true)
+                break
+        assert hit is not None, bearing_deg
+        assert hit[0] > 0.03
+        assert abs(math.degrees(hit[1] - hit[2])) < 5.0
+
+
 def test_nan_sample_is_ignored_and_counted():
-    """Non-finite samples change no state, are counted, and repeat the last verdict."""
+    """Non-finite or absurd samples change no state, are counted, repeat the last verdict."""
     det = default_detector()
     for i in range(200):
         det.update(MagSample(i / HZ, i, 1e-4, 2e-5, -4e-5, 0.1))
     before = det.update(MagSample(2.5, 200, 1e-4, 2e-5, -4e-5, 0.1))
     out = det.update(MagSample(2.6, 201, math.nan, 0.0, 0.0, 0.1))
     out2 = det.update(MagSample(2.7, 202, 0.0, 0.0, 0.0, math.inf))
-    assert det.stats.rejected == 2 and det.stats.samples == 201
+    det.update(MagSample(2.8, 203, 1.0, 0.0, 0.0, 0.1))  # 1 T: beyond max_field_ut
+    assert det.stats.rejected == 3 and det.stats.samples == 201
     assert (out.flagged, out.alpha, out.magnitude) == (before.flagged, before.alpha,
                                                         before.magnitude)
     assert out2.seq == 202

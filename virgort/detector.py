@@ -11,33 +11,14 @@ from collections import deque
 from dataclasses import dataclass
 
 from virgort.config import DetectorConfig
+from virgort.magnetics import inverse
 from virgort.messages import Detection, MagSample
 
 UT = 1e-6  # tesla per microtesla
-CM = 1e-2  # metre per centimetre
 
 
 # ---------------------------------------------------------------------------
 # Pure laws
-
-
-def approach_angle(dbx: float, dby: float) -> float:
-    """Bearing of the obstacle in the body frame from the calibrated field, rad.
-
-    With both N faces inward the distortion points from the sensor toward the
-    obstacle (design.md), so its direction is the bearing (paper eq. 2).
-    """
-    return math.atan2(dby, dbx)
-
-
-def distance_from_magnitude(mag_t: float, k_ut_cmn: float, n: float) -> float | None:
-    """Invert |ΔB| = k·D^-n (paper eq. 6): distance sensor → obstacle, m.
-
-    None when the magnitude carries no distance (zero, negative or not finite).
-    """
-    if not (mag_t > 0.0 and math.isfinite(mag_t)):
-        return None
-    return (k_ut_cmn / (mag_t / UT)) ** (1.0 / n) * CM
 
 
 def split_earth(
@@ -109,6 +90,7 @@ class Detector:
         self._prior = complex(prior[0], prior[1]) * UT
         self._prior_weight = cfg.earth_prior_weight_samples
         self._forget = 1.0 - 1.0 / cfg.earth_memory_samples
+        self._k_si = inverse.k_si(cfg.fit_k_ut_cm3, cfg.fit_n)
         self._earth_bound = cfg.earth_bound_ut * UT
         self._noise = cfg.noise_ut * UT
         self.reset()
@@ -218,8 +200,9 @@ class Detector:
             smz.popleft()
         chz = sum(smz) / len(smz)
         mag = math.hypot(ch.real, ch.imag, chz) if self._vertical else abs(ch)
-        # The bearing is read off a longer average than the magnitude: near the
-        # threshold noise turns the direction far more than it changes the length.
+        # The bearing (eq. 2, `inverse.approach_angle`, inlined: numpy costs more than
+        # the law for one sample) is read off a longer average than the magnitude: near
+        # the threshold noise turns the direction far more than it changes the length.
         al = self._al
         al.append(c)
         if len(al) > self._alpha_n:
@@ -255,8 +238,8 @@ class Detector:
             self._admit_entry(*lag.popleft())
 
         dist = None
-        if flagged:
-            dist = distance_from_magnitude(mag, self.cfg.fit_k_ut_cm3, self.cfg.fit_n)
+        if flagged and mag > 0.0:
+            dist = inverse.distance_from_magnitude(mag, self._k_si, self.cfg.fit_n)
         self._last = (alpha, mag, dist)
         return Detection(s.t, s.seq, flagged, alpha, mag, dist)
 
