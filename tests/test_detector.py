@@ -358,34 +358,46 @@ def test_unknown_split_first_turn_is_large_but_not_flagged():
     assert not any(o.flagged for o in outs)
 
 
+def box_approach(asm, offset, rng, *, bearing: float, speed: float, noise_ut: float):
+    """Stand 2 s, then drive at `speed` toward an 8 cm steel cube (magnetics box model)
+    whose face normal is at `bearing`, the heading line meeting the face 18 cm ahead,
+    until contact (D < 3 cm). Returns (D, α reported, α true, distance reported) when
+    the flag rises, or None."""
+    from virgort.magnetics import obstacles
+
+    world = World(offset, np.array([35e-6, 10e-6, -40e-6]))
+    background = world.field(np.array([0.2]))[0]
+    centre0 = np.array([0.18, 0.0]) + 0.04 * np.array([math.cos(bearing), math.sin(bearing)])
+    det = default_detector()
+    for i in range(int(20 * HZ)):
+        centre = centre0 - np.array([max(0.0, (i - 2 * HZ) / HZ * speed), 0.0])
+        dist, alpha_true, _ = obstacles.box_geometry(centre, 0.08, bearing)
+        if dist < 0.03:
+            return None
+        m = background + obstacles.box_distortion(asm, centre, 0.08, bearing)
+        m = m + rng.normal(0, noise_ut * UT, 3)
+        out = det.update(MagSample(i / HZ, i, *map(float, m), 0.2))
+        if out.flagged:
+            return dist, out.alpha, alpha_true, out.distance
+    return None
+
+
+def real_assembly():
+    from virgort.config import MagnetsConfig
+    from virgort.magnetics import assembly
+
+    asm = assembly.SensorAssembly.from_config(MagnetsConfig(misalignment_deg=2.0))
+    return asm, np.asarray(asm.field_at_sensor(), dtype=float).reshape(3)
+
+
 def test_box_model_approach_flags_with_the_real_assembly():
     """Driving at an 8 cm steel cube (magnetics box model, real assembly offset) flags
     before contact with α within 5° of the true bearing of the nearest point."""
-    from virgort.config import MagnetsConfig
-    from virgort.magnetics import assembly, obstacles
-
-    asm = assembly.SensorAssembly.from_config(MagnetsConfig(misalignment_deg=2.0))
-    offset = np.asarray(asm.field_at_sensor(), dtype=float).reshape(3)
+    asm, offset = real_assembly()
     rng = np.random.default_rng(12)
     for bearing_deg in (-30.0, 0.0, 30.0):
-        b = math.radians(bearing_deg)
-        world = World(offset, np.array([35e-6, 10e-6, -40e-6]))
-        # The heading line meets the face 18 cm ahead; the face normal is at `b`.
-        centre0 = np.array([0.18, 0.0]) + 0.04 * np.array([math.cos(b), math.sin(b)])
-        det = default_detector()
-        hit = None
-        for i in range(int(8 * HZ)):
-            moved = max(0.0, (i - 2 * HZ) / HZ * 0.04)
-            centre = centre0 - np.array([moved, 0.0])
-            dist, alpha_true, _ = obstacles.box_geometry(centre, 0.08, b)
-            if dist < 0.03:
-                break
-            extra = obstacles.box_distortion(asm, centre, 0.08, b)
-            m = world.field(np.array([0.2]))[0] + extra + rng.normal(0, 3e-6, 3)
-            out = det.update(MagSample(i / HZ, i, *map(float, m), 0.2))
-            if out.flagged:
-                hit = (dist, out.alpha, alpha_true)
-                break
+        hit = box_approach(asm, offset, rng, bearing=math.radians(bearing_deg), speed=0.04,
+                           noise_ut=3.0)
         assert hit is not None, bearing_deg
         assert hit[0] > 0.03
         assert abs(math.degrees(hit[1] - hit[2])) < 5.0
@@ -539,6 +551,20 @@ def _figures() -> None:  # pragma: no cover - a report, not a test
         print(f"approach noise {noise} µT: {total} runs, misses {misses}; flag at D = "
               f"{np.mean(dists):.2f} cm mean, {min(dists):.2f} min, {max(dists):.2f} max; "
               f"α error mean {np.mean(errs):.2f}°, max {max(errs):.2f}°")
+    asm, offset = real_assembly()
+    for noise in (3.0, 10.0):
+        rng = np.random.default_rng(12)
+        hits = [box_approach(asm, offset, rng, bearing=math.radians(b), speed=v,
+                             noise_ut=noise)
+                for b in range(-45, 46, 15) for v in (0.02, 0.04, 0.06)]
+        ok = [h for h in hits if h is not None]
+        d = [h[0] * 100 for h in ok]
+        e = [abs(math.degrees(h[1] - h[2])) for h in ok]
+        de = [(h[3] - h[0]) * 100 for h in ok]
+        print(f"box model noise {noise} µT: {len(hits)} runs, misses {len(hits) - len(ok)}; "
+              f"flag at D = {np.mean(d):.2f} cm mean, {min(d):.2f} min, {max(d):.2f} max; "
+              f"α error mean {np.mean(e):.2f}°, max {max(e):.2f}°; distance estimate − "
+              f"truth {np.mean(de):.2f} cm mean")
     rng = np.random.default_rng(0)
     world = World.random(rng)
     yaw = patrol_yaw(rng, 48000)
