@@ -428,6 +428,21 @@ def test_reset_forgets_everything():
     assert not det.warmed_up and det.stats.samples == 0 and not det.flagged
 
 
+def test_retune_keeps_the_earth_split():
+    """retune() takes new thresholds and re-warms, but keeps the learnt Earth field."""
+    rng = np.random.default_rng(5)
+    world = World.random(rng)
+    det = default_detector()
+    yaw = patrol_yaw(rng, int(30 * HZ))
+    for smp in samples(world.field(yaw), yaw, 3.0, rng):
+        det.update(smp)
+    learnt = det.earth_estimate
+    det.retune(DetectorConfig(threshold_ut=30.0))
+    assert det.cfg.threshold_ut == 30.0 and not det.warmed_up
+    assert det.earth_estimate == pytest.approx(learnt)
+    assert math.hypot(learnt[0] - world.earth[0], learnt[1] - world.earth[1]) < 2 * UT
+
+
 def test_lasting_step_rebases_instead_of_flagging_forever():
     """A permanent step of the background ends up re-based: the flag does not stay up."""
     det = default_detector(max_flag_samples=400)

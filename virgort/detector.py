@@ -74,6 +74,10 @@ class Detector:
     """
 
     def __init__(self, cfg: DetectorConfig):
+        self._configure(cfg)
+        self.reset()
+
+    def _configure(self, cfg: DetectorConfig) -> None:
         self.cfg = cfg
         self._window_n = cfg.window_samples
         self._lag_n = cfg.lag_samples
@@ -93,7 +97,6 @@ class Detector:
         self._k_si = inverse.k_si(cfg.fit_k_ut_cm3, cfg.fit_n)
         self._earth_bound = cfg.earth_bound_ut * UT
         self._noise = cfg.noise_ut * UT
-        self.reset()
 
     # -- state ----------------------------------------------------------------
 
@@ -113,6 +116,16 @@ class Detector:
         self._forced = 0
         self._rebases = 0
 
+    def retune(self, cfg: DetectorConfig) -> None:
+        """Take a new config and re-warm, keeping what turns taught about the Earth
+        field (the split is a property of robot and site, not of thresholds)."""
+        kept = (self._sw, self._su, self._sm, self._sp)
+        self._configure(cfg)
+        self.reset()
+        if self._compensate:
+            self._sw, self._su, self._sm, self._sp = kept
+            self._update_split()
+
     def _clear_reference(self) -> None:
         # Window entries are (m, u, bz): horizontal field as complex, e^{-iψ}, vertical.
         self._window: deque[tuple[complex, complex, float]] = deque()
@@ -131,7 +144,8 @@ class Detector:
         self._run = 0
         self._flag_len = 0
         self._held = 0
-        self._last = (0.0, 0.0, None)  # alpha, magnitude, distance of the last verdict
+        # alpha, magnitude, distance of the last verdict
+        self._last: tuple[float, float, float | None] = (0.0, 0.0, None)
 
     @property
     def warmed_up(self) -> bool:
@@ -274,6 +288,14 @@ class Detector:
         else:
             self._run = 0
 
+    def _update_split(self) -> None:
+        self._earth = split_earth(
+            self._sw, self._su, self._sm, self._sp, self._prior, self._prior_weight
+        )
+        self._earth_unc = earth_uncertainty(
+            self._sw, self._su, self._earth_bound, self._prior_weight, self._noise
+        )
+
     def _admit_entry(
         self, m: complex, u: complex, bz: float, admissible: bool, clean: bool
     ) -> None:
@@ -283,12 +305,7 @@ class Detector:
             self._su = f * self._su + u
             self._sm = f * self._sm + m
             self._sp = f * self._sp + u.conjugate() * m
-            self._earth = split_earth(
-                self._sw, self._su, self._sm, self._sp, self._prior, self._prior_weight
-            )
-            self._earth_unc = earth_uncertainty(
-                self._sw, self._su, self._earth_bound, self._prior_weight, self._noise
-            )
+            self._update_split()
         if not admissible:
             return
         win = self._window
