@@ -97,6 +97,7 @@ class Detector:
         self._k_si = inverse.k_si(cfg.fit_k_ut_cm3, cfg.fit_n)
         self._earth_bound = cfg.earth_bound_ut * UT
         self._noise = cfg.noise_ut * UT
+        self._hold_max = cfg.hold_max_samples
 
     # -- state ----------------------------------------------------------------
 
@@ -173,8 +174,9 @@ class Detector:
     def update(self, s: MagSample) -> Detection:
         """Evaluate one sample and return the verdict for it.
 
-        A sample with a non-finite field or yaw is ignored (counted in
-        `stats.rejected`); the verdict returned for it repeats the last one.
+        A sample with a non-finite yaw, or a field component that is not finite or
+        beyond `max_field_ut`, is ignored (counted in `stats.rejected`); the verdict
+        returned for it repeats the last one.
         """
         bx, by, bz, yaw = s.bx, s.by, s.bz, s.yaw
         lim = self._max_field
@@ -237,7 +239,7 @@ class Detector:
             admissible = True
         elif not admissible and not flagged:
             self._held += 1
-            if self._held > self._cfg_hold:
+            if self._held > self._hold_max:
                 admissible = True
                 self._forced += 1
         else:
@@ -256,10 +258,6 @@ class Detector:
             dist = inverse.distance_from_magnitude(mag, self._k_si, self.cfg.fit_n)
         self._last = (alpha, mag, dist)
         return Detection(s.t, s.seq, flagged, alpha, mag, dist)
-
-    @property
-    def _cfg_hold(self) -> int:
-        return self.cfg.hold_max_samples
 
     def _decide(self, mag: float, alpha: float, margin: float) -> None:
         """Hysteresis, minimum run and frontal gating on the smoothed magnitude;
