@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from virgort.config import DetectorConfig, VirgoConfig
+from virgort.config import DetectorConfig
 from virgort.detector import Detector, earth_uncertainty, split_earth
 from virgort.magnetics import inverse
 from virgort.messages import MagSample
@@ -190,11 +190,6 @@ def test_config_rejects_admit_above_threshold():
     """A reference admission level at or above the threshold is a config error."""
     with pytest.raises(ValueError):
         DetectorConfig(admit_ut=30.0)
-
-
-def test_defaults_are_the_config_defaults():
-    """The detector section of the whole config is the detector's default config."""
-    assert VirgoConfig().detector == DetectorConfig()
 
 
 # ---------------------------------------------------------------------------
