@@ -1,9 +1,10 @@
 """Mock robot firmware behind a pseudo-terminal, for hardware-in-the-loop tests.
 
 `python -m hil.mock_firmware` opens a pty (printing the path to use as its first stdout
-line) or a given port, runs `FirmwareCore` on the robot model in real time, sends no
-faster than the baud rate allows (10 bits per byte) and injects faults on request.
-Events (boot, watchdog trips, resets, disconnects) go to stderr as JSON lines.
+line) or a given port, runs `FirmwareCore` on the project's plant model (`SimWorld`, see
+`hil.robot_model`) in real time, sends no faster than the baud rate allows (10 bits per
+byte) and injects faults on request, in both directions. Events (boot, watchdog trips,
+contacts, resets, disconnects, exit totals) go to stderr as JSON lines.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from virgort.serial.protocol import ResetCause
 
 BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
 TX_BACKLOG_S = 0.25  # a UART driver's ring buffer; past it frames are dropped
+CATCH_UP_S = 0.005  # how late the send loop may be without the line losing time
 
 
 class PtyPort:
@@ -120,9 +122,13 @@ class TxLine:
 
     def pump(self, fd: int | None, now: float) -> None:
         while self.queue and self.queue[0][0] <= now and self.line_free_at <= now:
-            _, frame = self.queue.popleft()
+            ready, frame = self.queue.popleft()
             self.queued_bytes -= len(frame)
-            self.line_free_at = max(self.line_free_at, now) + len(frame) * self.byte_s
+            # A UART sends back to back: the frame started when both it and the line
+            # were ready, not when this loop came round (a few ms late under load), so
+            # the line keeps its full rate; a longer stall is not made up in a burst.
+            start = max(self.line_free_at, ready, now - CATCH_UP_S)
+            self.line_free_at = start + len(frame) * self.byte_s
             if fd is None:
                 self.stats["void"] += 1
                 continue
@@ -136,6 +142,37 @@ class TxLine:
             self.stats["bytes"] += len(frame)
 
 
+class RxLine:
+    """The UART's receive side: frames from the host, whole (up to their 0x00), each
+    dropped or hit by a one-bit error with the given probabilities before the decoder."""
+
+    def __init__(self, rng: np.random.Generator, *, corrupt: float, drop: float):
+        self.rng = rng
+        self.corrupt = corrupt
+        self.drop = drop
+        self._partial = bytearray()
+        self.stats = {"frames": 0, "corrupted": 0, "dropped": 0}
+
+    def feed(self, data: bytes) -> bytes:
+        if self.corrupt == 0.0 and self.drop == 0.0:
+            return data
+        self._partial += data
+        out = bytearray()
+        while (end := self._partial.find(0)) >= 0:
+            frame = bytearray(self._partial[:end + 1])
+            del self._partial[:end + 1]
+            self.stats["frames"] += 1
+            if self.rng.random() < self.drop:
+                self.stats["dropped"] += 1
+                continue
+            if len(frame) > 1 and self.rng.random() < self.corrupt:
+                i = int(self.rng.integers(0, len(frame) - 1))  # never the delimiter
+                frame[i] ^= 1 << int(self.rng.integers(0, 8))
+                self.stats["corrupted"] += 1
+            out += frame
+        return bytes(out)
+
+
 def emit(event: str, **data: Any) -> None:
     sys.stderr.write(json.dumps({"event": event, "t": time.monotonic(), **data}) + "\n")
     sys.stderr.flush()
@@ -143,28 +180,41 @@ def emit(event: str, **data: Any) -> None:
 
 class MockFirmware:
     def __init__(self, cfg: VirgoConfig, args: argparse.Namespace):
-        self.cfg = cfg
         self.args = args
         self.port: PtyPort | DevicePort = (
             DevicePort(args.port) if args.port else PtyPort(args.link)
         )
-        rng = np.random.default_rng(args.seed)
+        self.cfg, self.robot = make_robot(cfg, args.scenario, args.seed, args.robot)
+        # The line faults have their own stream, apart from the world's sensor noise.
+        rng = np.random.default_rng([self.cfg.sim.seed, 0xFA17])
         self.tx = TxLine(args.baud, rng, corrupt=args.corrupt_rate, drop=args.drop_rate,
                          delay_s=args.delay_ms / 1000.0)
-        self.robot = make_robot(cfg, args.scenario, args.seed)
+        self.rx = RxLine(rng, corrupt=args.rx_corrupt_rate, drop=args.rx_drop_rate)
         self.stopping = False
         self._logged = 0
+        self._contacts = 0
+        self._target: tuple[float, float] | None = None
 
     def _log_events(self) -> None:
         for ev in self.core.events[self._logged:]:
             emit(ev.name, fw_t=ev.t, **ev.data)
         self._logged = len(self.core.events)
+        if self.robot.contacts != self._contacts:
+            self._contacts = self.robot.contacts
+            x, y, _, _, _ = self.robot.pose()
+            emit("contact", contacts=self._contacts, x_m=x, y_m=y)
+        if self.args.log_targets and self.core.target != self._target:
+            self._target = self.core.target
+            emit("target", left=self._target[0], right=self._target[1])
 
     def run(self) -> int:
         a = self.args
         self.port.open()
         sys.stdout.write(self.port.path + "\n")
         sys.stdout.flush()
+        x, y, yaw, _, _ = self.robot.pose()
+        emit("start", robot=self.robot.robot_id, x_m=x, y_m=y, yaw_rad=yaw,
+             obstacles=len(self.robot.world.obstacles))
         t0 = time.monotonic()
         self.core = FirmwareCore(self.cfg, self.robot, t0)
         dt = 1.0 / self.cfg.sim.physics_hz
@@ -186,7 +236,9 @@ class MockFirmware:
                     except (BlockingIOError, OSError):
                         n = 0  # EIO: no host has the port open right now
                     if n:
-                        self.core.receive(bytes(buf[:n]), time.monotonic())
+                        data = self.rx.feed(bytes(buf[:n]))
+                        if data:
+                            self.core.receive(data, time.monotonic())
             else:
                 time.sleep(0.001)
             now = time.monotonic()
@@ -211,8 +263,9 @@ class MockFirmware:
                 self.core.reset(now, ResetCause.SOFTWARE)
             self._log_events()
         self.port.close()
-        emit("exit", tx=self.tx.stats, rx=vars(self.core.decoder.stats),
-             watchdog_trips=self.core.watchdog_trips)
+        emit("exit", elapsed_s=time.monotonic() - t0, tx=self.tx.stats,
+             rx=vars(self.core.decoder.stats), rx_line=self.rx.stats,
+             watchdog_trips=self.core.watchdog_trips, robot=self.robot.summary())
         return 0
 
 
@@ -221,7 +274,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", help="use this existing port instead of opening a pty")
     p.add_argument("--link", help="path of the symlink to our pty (default: a temp file)")
     p.add_argument("--baud", type=int, default=115200, help="line rate to keep to, bit/s")
-    p.add_argument("--scenario", help="scenario TOML: the robot's start pose")
+    p.add_argument("--scenario", metavar="FILE",
+                   help="scenario TOML (docs/scenarios.md): start pose, obstacles, [sim]")
+    p.add_argument("--robot", metavar="ID",
+                   help="robot of a multi-robot scenario to be (default: the first)")
     p.add_argument("--config", help="virgort config TOML")
     p.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="SECTION.KEY=VALUE")
@@ -229,6 +285,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="probability of flipping one bit in a sent frame")
     p.add_argument("--drop-rate", type=float, default=0.0,
                    help="probability of not sending a frame (its sequence number is used)")
+    p.add_argument("--rx-corrupt-rate", type=float, default=0.0,
+                   help="probability of flipping one bit in a received (host) frame")
+    p.add_argument("--rx-drop-rate", type=float, default=0.0,
+                   help="probability of losing a received (host) frame")
+    p.add_argument("--log-targets", action="store_true",
+                   help="log every change of the wheel target (event 'target')")
     p.add_argument("--delay-ms", type=float, default=0.0, help="extra latency of every frame")
     p.add_argument("--disconnect-after", type=float, metavar="S",
                    help="close the port after S seconds (the pty path vanishes)")
@@ -236,13 +298,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="how long the port stays away")
     p.add_argument("--reset-after", type=float, metavar="S",
                    help="reset the microcontroller after S seconds")
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seed", type=int, default=None,
+                   help="noise and fault seed (default: the scenario's or sim.seed)")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    for name in ("corrupt_rate", "drop_rate"):
+    for name in ("corrupt_rate", "drop_rate", "rx_corrupt_rate", "rx_drop_rate"):
         if not 0.0 <= getattr(args, name) <= 1.0:
             sys.stderr.write(f"mock_firmware: --{name.replace('_', '-')} must be in [0, 1]\n")
             return 2

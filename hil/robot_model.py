@@ -1,101 +1,131 @@
-"""The robot the mock firmware drives: the project's plant model behind one function.
+"""The robot the mock firmware drives: one robot of the project's plant model.
 
-`make_robot` returns the SimWorld robot when `virgort.sim.world` exists, and until then
-a minimal kinematic stand-in (differential drive, motor rate limit, Earth field turned
-into the body frame, noise). The firmware only sees the `RobotModel` protocol.
+`make_robot` builds a `virgort.sim.world.SimWorld` (from a scenario file, or empty) and
+wraps the firmware's robot in `WorldRobot`, so the firmware sees motors in, sensors out
+(magnetometer, IMU yaw, wheel odometry, tumble and contact) exactly as the sim computes them.
 """
 
 from __future__ import annotations
 
-import math
-import tomllib
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from virgort.config import VirgoConfig
+from virgort.config import VirgoConfig, with_overrides
 from virgort.errors import ScenarioError
+from virgort.messages import MagSample
+from virgort.sim.world import SimRobot, SimWorld
+
+# The firmware keeps the robot's only watchdog, as on the hardware; the world's own one
+# would trip a second time on the zeros the firmware already holds, so it is set out of
+# reach (one year).
+WORLD_WATCHDOG_OFF_S = 365 * 86400.0
 
 
-class KinematicRobot:
-    """Stand-in plant: unicycle kinematics with per-wheel acceleration limits."""
+class WorldRobot:
+    """One robot of a SimWorld, seen as the firmware sees its hardware (SI, world truth).
 
-    def __init__(self, cfg: VirgoConfig, start: tuple[float, float, float], seed: int):
-        self.cfg = cfg
-        self.x, self.y, self.yaw = start
-        self.left = self.right = 0.0
-        self.cmd = (0.0, 0.0)
-        self._rng = np.random.default_rng(seed)
-        self._earth = np.array(cfg.sim.earth_field_ut) * 1e-6
-        self.v = self.omega = 0.0
+    The world is stepped only through `step`, on its own fixed grid (`sim.physics_hz`)
+    whatever `dt` the caller uses; every other robot stands where the scenario put it.
+    """
+
+    def __init__(self, world: SimWorld, robot_id: str):
+        self.world = world
+        self.robot_id = robot_id
+        self.r: SimRobot = world.robots[robot_id]
+        self._sample: MagSample | None = None
+        self._sample_k = -1
+        self._t = world.t
 
     def set_wheels(self, left: float, right: float) -> None:
-        self.cmd = (left, right)
+        self.world.command(self.robot_id, left, right)
 
-    def _approach(self, cur: float, target: float, dv: float) -> float:
-        return target if abs(target - cur) <= dv else cur + math.copysign(dv, target - cur)
+    @property
+    def cmd(self) -> tuple[float, float]:
+        """The wheel targets last set (what the motor driver is told)."""
+        return (self.r.target_left, self.r.target_right)
 
     def step(self, dt: float) -> None:
-        dv = self.cfg.sim.motor_accel_mps2 * dt
-        self.left = self._approach(self.left, self.cmd[0], dv)
-        self.right = self._approach(self.right, self.cmd[1], dv)
-        self.v = 0.5 * (self.left + self.right)
-        self.omega = (self.right - self.left) / self.cfg.robot.track_m
-        mid = self.yaw + 0.5 * self.omega * dt
-        self.x += self.v * math.cos(mid) * dt
-        self.y += self.v * math.sin(mid) * dt
-        self.yaw += self.omega * dt
+        """Let `dt` of robot time pass: the world takes the whole grid steps now due."""
+        self._t += dt
+        self.world.advance_to(self._t)
+
+    def _reading(self) -> MagSample:
+        # IMU and MAG are read in the same firmware tick: one noisy sample serves both,
+        # and a later tick draws a fresh one.
+        if self._sample is None or self._sample_k != self.world.k:
+            self._sample = self.world.sample_mag(self.r)
+            self._sample_k = self.world.k
+        return self._sample
 
     def mag_body(self) -> tuple[float, float, float]:
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        ex, ey, ez = self._earth
-        noise = self._rng.normal(0.0, self.cfg.sim.mag_noise_ut * 1e-6, 3)
-        return (c * ex + s * ey + noise[0], -s * ex + c * ey + noise[1], ez + noise[2])
+        s = self._reading()
+        return (s.bx, s.by, s.bz)
 
     def imu(self) -> tuple[float, float, float, float]:
-        yaw = self.yaw + self._rng.normal(0.0, math.radians(self.cfg.sim.yaw_noise_deg))
-        return (yaw, 0.0, 0.0, self.omega)
+        s = self._reading()
+        return (s.yaw, 0.0, 0.0, s.yaw_rate)
 
     def pose(self) -> tuple[float, float, float, float, float]:
-        return (self.x, self.y, self.yaw, self.v, self.omega)
+        r = self.r
+        return (r.x, r.y, r.yaw, r.v, r.omega)
 
     def wheel_speeds(self) -> tuple[float, float]:
-        return (self.left, self.right)
+        return (self.r.left, self.r.right)
 
     @property
     def tumbled(self) -> bool:
-        return False
+        return self.r.tumbled
 
     @property
     def contact(self) -> bool:
-        return False
+        return self.r.contact
+
+    @property
+    def contacts(self) -> int:
+        """Rising contact edges so far (a 10 Hz status flag can miss a short touch)."""
+        return self.r.contacts
+
+    def summary(self) -> dict[str, Any]:
+        """What happened to this robot (the world's own record, SI)."""
+        return self.world.summary()[self.robot_id]
 
 
-def scenario_start(path: str | Path | None) -> tuple[float, float, float]:
-    """The robot's start pose (m, m, rad) from a scenario TOML, or the origin.
+def world_config(cfg: VirgoConfig) -> VirgoConfig:
+    """`cfg` for the world behind the firmware: the world's watchdog out of the way."""
+    return with_overrides(cfg, {"sim": {"watchdog_s": WORLD_WATCHDOG_OFF_S}})
 
-    Reads `[robot] start = [x_m, y_m, yaw_deg]` or `start_m` + `yaw_deg`, whichever the
-    scenario uses; the scenario format itself belongs to `virgort.sim`.
+
+def make_robot(cfg: VirgoConfig, scenario: str | Path | None, seed: int | None = None,
+               robot_id: str | None = None) -> tuple[VirgoConfig, WorldRobot]:
+    """The config in force and the firmware's robot.
+
+    With `scenario` (a file in the format of docs/scenarios.md) the world has its
+    obstacles and parked robots and the robot starts at its start pose; the scenario's
+    [sim], [robot] and [set] values apply to the config. `robot_id` picks the robot of a
+    multi-robot file (default: the first); the others stand still. Without a scenario the
+    robot starts at the origin facing +x. `seed` (if given) replaces the noise seed.
+    Raises `ScenarioError` for a bad file.
     """
-    if path is None:
-        return (0.0, 0.0, 0.0)
-    try:
-        data: dict[str, Any] = tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ScenarioError(f"cannot read scenario: {exc}", source=str(path)) from exc
-    robot = data.get("robot", data)
-    if "start" in robot:
-        x, y, *rest = robot["start"]
-        yaw_deg = rest[0] if rest else robot.get("yaw_deg", 0.0)
-    else:
-        x, y = robot.get("start_m", (0.0, 0.0))
-        yaw_deg = robot.get("yaw_deg", robot.get("start_yaw_deg", 0.0))
-    return (float(x), float(y), math.radians(float(yaw_deg)))
+    if seed is not None:
+        cfg = with_overrides(cfg, {"sim": {"seed": seed}})
+    if scenario is None:
+        wcfg = world_config(cfg)
+        world = SimWorld(wcfg)
+        rid = robot_id or cfg.robot_id
+        world.add_robot(rid, 0.0, 0.0, 0.0)
+        return cfg, WorldRobot(world, rid)
+    from virgort.sim.scenario import load_scenario
 
+    if robot_id is not None:
+        cfg = with_overrides(cfg, {"robot_id": robot_id})
+    sc = load_scenario(scenario, cfg)
+    cfg = sc.config(cfg)
+    if seed is not None:  # the command line wins over the file's [sim] seed
+        cfg = with_overrides(cfg, {"sim": {"seed": seed}})
+    world = sc.build_world(world_config(cfg))
+    ids = [p.id for p in sc.plans(cfg.robot_id)]
+    if robot_id is not None and robot_id not in ids:
+        raise ScenarioError(f"no robot {robot_id!r} (robots: {', '.join(ids)})",
+                            source=str(scenario), field="robots")
+    return cfg, WorldRobot(world, robot_id or ids[0])
 
-def make_robot(cfg: VirgoConfig, scenario: str | Path | None, seed: int) -> Any:
-    """The robot model for the firmware (see the module docstring)."""
-    # SimWorld (virgort/sim/world.py) replaces the stand-in once it lands; its adapter
-    # goes here so that nothing else in hil/ changes.
-    return KinematicRobot(cfg, scenario_start(scenario), seed)

@@ -12,7 +12,7 @@ import time
 import pytest
 
 from hil.firmware_core import FirmwareCore
-from hil.robot_model import KinematicRobot
+from hil.robot_model import make_robot
 from virgort.config import VirgoConfig
 from virgort.serial.link import SerialLink
 from virgort.serial.protocol import Boot, FrameDecoder, FrameEncoder, Odom, Wheels
@@ -21,8 +21,7 @@ pytestmark = pytest.mark.hil
 
 
 def _core(cfg=None):
-    cfg = cfg or VirgoConfig()
-    robot = KinematicRobot(cfg, (0.0, 0.0, 0.0), seed=1)
+    cfg, robot = make_robot(cfg or VirgoConfig(), None, seed=1)
     return FirmwareCore(cfg, robot, now=0.0), robot
 
 
@@ -61,7 +60,7 @@ def test_reset_restarts_sequence_and_odometry_where_the_robot_stands():
     for i in range(1, 200):
         robot.step(0.005)
         core.tick(i * 0.005)
-    assert robot.x > 0.01
+    assert robot.r.x > 0.005  # 0.05 m/s until the watchdog stops it, 200 ms on
     core.reset(1.0)
     frames = FrameDecoder().feed(b"".join(core.tick(1.0)))
     assert isinstance(frames[0].msg, Boot) and frames[0].seq == 0
@@ -73,7 +72,7 @@ def test_reset_restarts_sequence_and_odometry_where_the_robot_stands():
 def test_mock_firmware_keeps_to_the_baud_rate_and_its_watchdog():
     """Through a real pty the firmware fills but never exceeds a too-slow line (dropping
     whole frames), and its watchdog stops the wheels ~200 ms after the last command."""
-    baud = 57600
+    baud = 48000
     proc = subprocess.Popen(
         [sys.executable, "-m", "hil.mock_firmware", "--baud", str(baud)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
