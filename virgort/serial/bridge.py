@@ -32,6 +32,9 @@ from virgort.serial.protocol import (
 log = logging.getLogger(__name__)
 
 ZERO = Wheels(0.0, 0.0)
+# Frames of different types are stamped apart by a few ms and may arrive out of order by
+# one frame; an uptime that falls by more than this is a restart.
+UPTIME_SLACK_S = 0.5
 
 
 class PlantSink(Protocol):
@@ -73,10 +76,11 @@ class SerialBridge:
         self._anchor = (0.0, 0.0, 0.0)
         self._last_world: tuple[float, float, float] | None = None
         self._boots_seen = 0
+        self._uptime: float | None = None  # the firmware's last reported uptime, s
         self._seq = {"mag": 0, "pose": 0, "status": 0}
         self.counters = {
             "wheels_forwarded": 0, "wheels_rejected": 0, "firmware_resets": 0,
-            "mag_published": 0, "pose_published": 0,
+            "mag_published": 0, "pose_published": 0, "boots_missed": 0,
         }
         self.stopping = False
         link.on_frame = self.on_frame
@@ -128,9 +132,25 @@ class SerialBridge:
         self._seq[stream] += 1
         return self._seq[stream]
 
+    def _restarted(self, msg: object) -> bool:
+        """True when the firmware's uptime ran backwards: it restarted and its BOOT frame
+        was lost on the line (1 frame in 100 on a noisy link), so re-anchor all the same."""
+        up = getattr(msg, "t", None)
+        if up is None:
+            up = getattr(msg, "uptime", None)
+        if up is None:
+            return False
+        last, self._uptime = self._uptime, up
+        return last is not None and up < last - UPTIME_SLACK_S
+
     def on_frame(self, frame: Frame) -> None:
         msg = frame.msg
         t = self.now()
+        if not isinstance(msg, Boot) and self._restarted(msg):
+            self.counters["boots_missed"] += 1
+            log.warning("firmware uptime went back to %.3f s without a BOOT frame: "
+                        "treating it as a reset", self._uptime)
+            self._reanchor()
         if isinstance(msg, Imu):
             self._imu = msg
         elif isinstance(msg, Mag):
@@ -153,13 +173,16 @@ class SerialBridge:
         elif isinstance(msg, Boot):
             self._on_boot(msg)
 
-    def _on_boot(self, msg: Boot) -> None:
-        self._boots_seen += 1
+    def _reanchor(self) -> None:
         if self._last_world is not None:
             # Odometry restarted at zero where the robot stands: keep the world frame.
             self._anchor = self._last_world
-        if self._boots_seen > 1 or self._last_world is not None:
             self.counters["firmware_resets"] += 1
+
+    def _on_boot(self, msg: Boot) -> None:
+        self._boots_seen += 1
+        self._uptime = None  # the next frames count up from zero again
+        self._reanchor()
         try:
             cause = ResetCause(msg.reset_cause).name
         except ValueError:
