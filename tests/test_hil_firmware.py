@@ -1,5 +1,6 @@
 """The mock firmware: its 200 ms watchdog (in virtual time and through a real pty),
-its telemetry, its reset behaviour, and baud-rate throttling."""
+its telemetry, its reset behaviour, baud-rate throttling, corrupt host frames, and the
+SimWorld robot it drives (scenario files, obstacles, contacts)."""
 
 from __future__ import annotations
 
@@ -9,13 +10,18 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hil.firmware_core import FirmwareCore
+from hil.mock_firmware import RxLine
 from hil.robot_model import make_robot
 from virgort.config import VirgoConfig
+from virgort.errors import ScenarioError
 from virgort.serial.link import SerialLink
-from virgort.serial.protocol import Boot, FrameDecoder, FrameEncoder, Odom, Wheels
+from virgort.serial.protocol import Boot, FrameDecoder, FrameEncoder, Odom, StatusFlags, Wheels
 
 pytestmark = pytest.mark.hil
 
@@ -116,3 +122,92 @@ def test_mock_firmware_keeps_to_the_baud_rate_and_its_watchdog():
     print(f"firmware → host {byte_rate} B/s at {baud} baud; mag {mag_rate}/s; "
           f"lost {counters['lost_frames']}; watchdog trip "
           f"{trips[0]['since_last_cmd_s'] * 1000:.1f} ms after the last command")
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(0, 10_000), st.integers(0, 7),
+       st.floats(-0.06, 0.06), st.floats(-0.06, 0.06))
+def test_a_corrupt_command_is_counted_and_never_acted_on(pos, bit, left, right):
+    """Any one-bit error in a WHEELS frame is caught (CRC or framing error, counted) and
+    leaves the wheel target as it was."""
+    core, robot = _core()
+    enc = FrameEncoder()
+    core.receive(enc.encode(Wheels(0.01, 0.02)), 0.0)
+    before = core.target
+    frame = bytearray(enc.encode(Wheels(left, right)))
+    i = pos % (len(frame) - 1)  # never the delimiter: that would only shorten the frame
+    frame[i] ^= 1 << bit
+    core.receive(bytes(frame), 0.01)
+    s = core.decoder.stats
+    assert core.target == before and robot.cmd == before
+    assert s.crc_errors + s.framing_errors + s.length_errors + s.type_errors >= 1
+    # The next good frame is taken again: the decoder resynchronised on the delimiter.
+    core.receive(enc.encode(Wheels(0.03, 0.03)), 0.02)
+    assert core.target == (0.03, 0.03)
+
+
+def test_rx_line_corrupts_and_drops_whole_host_frames():
+    """The receive-side fault injector damages about the asked share of frames, one bit
+    each, and everything it damages is rejected by the firmware's decoder."""
+    rx = RxLine(np.random.default_rng(3), corrupt=0.2, drop=0.1)
+    enc = FrameEncoder()
+    dec = FrameDecoder()
+    n = 2000
+    wire = b"".join(enc.encode(Wheels(0.04, -0.04)) for _ in range(n))
+    out = b"".join(rx.feed(wire[i:i + 7]) for i in range(0, len(wire), 7))  # odd chunks
+    good = dec.feed(out)
+    st_ = rx.stats
+    assert st_["frames"] == n
+    assert 0.07 * n < st_["dropped"] < 0.13 * n
+    assert 0.15 * n < st_["corrupted"] < 0.25 * n
+    assert len(good) == n - st_["dropped"] - st_["corrupted"]
+    assert all(f.msg == Wheels(0.04, -0.04) for f in good)
+    assert dec.stats.crc_errors + dec.stats.framing_errors >= st_["corrupted"]
+
+
+def test_scenario_world_has_its_obstacles_and_start(tmp_path):
+    """--scenario reads the real scenario format: start pose, obstacles and [set] values
+    reach the firmware's world, and the obstacle shows in the magnetometer."""
+    f = tmp_path / "s.toml"
+    f.write_text(
+        '[robot]\nx_m = 0.35\ny_m = -0.05\nheading_deg = 0.0\n'
+        '[[waypoints]]\nx_m = 0.8\ny_m = 0.0\n'
+        '[[obstacles]]\nkind = "box"\nx_m = 0.4\ny_m = -0.05\nsize_m = 0.08\n'
+        '[sim]\nmag_noise_ut = 0.0\n[set]\n"serial.odom_hz" = 25.0\n')
+    cfg, robot = make_robot(VirgoConfig(), f)
+    assert cfg.serial.odom_hz == 25.0
+    assert robot.pose()[:3] == pytest.approx((0.35, -0.05, 0.0))
+    assert len(robot.world.obstacles) == 1
+    _, far = make_robot(VirgoConfig(), None)
+    near_b = np.array(robot.mag_body())
+    far_b = np.array(far.mag_body())
+    # 1 cm from the cube's face the distortion is hundreds of µT, the noise ~3 µT.
+    assert np.linalg.norm(near_b - far_b) > 100e-6
+
+
+def test_contact_with_an_obstacle_reaches_the_status_flags(tmp_path):
+    """Driving into a scenario's cube sets CONTACT in the firmware status and counts it."""
+    f = tmp_path / "s.toml"
+    f.write_text('[robot]\nx_m = 0.30\n[[waypoints]]\nx_m = 0.8\ny_m = 0.0\n'
+                 '[[obstacles]]\nkind = "box"\nx_m = 0.4\ny_m = 0.0\n')
+    cfg, robot = make_robot(VirgoConfig(), f)
+    core = FirmwareCore(cfg, robot, now=0.0)
+    enc = FrameEncoder()
+    t = 0.0
+    while t < 2.0:  # 0.03 m of gap at 0.03 m/s
+        core.receive(enc.encode(Wheels(0.03, 0.03)), t)
+        core.tick(t)
+        robot.step(0.05)
+        t += 0.05
+    assert robot.contact and robot.contacts == 1
+    assert core.status(t).has(StatusFlags.CONTACT)
+    assert robot.pose()[0] == pytest.approx(0.4 - 0.04 - cfg.robot.shell_radius_m, abs=1e-3)
+
+
+def test_scenario_errors_name_the_field(tmp_path):
+    """A bad scenario file is a ScenarioError naming the dotted field."""
+    f = tmp_path / "bad.toml"
+    f.write_text('[[waypoints]]\nx_m = 0.8\ny_m = 0.0\n'
+                 '[[obstacles]]\nkind = "box"\nx_m = 0.4\ny_m = 0.0\nsize_m = -1\n')
+    with pytest.raises(ScenarioError, match=r"obstacles\.0\.size_m"):
+        make_robot(VirgoConfig(), f)
