@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from pydantic import BaseModel
 
 from virgort.config import (
     VirgoConfig,
@@ -31,7 +32,7 @@ def test_every_key_is_documented_with_a_unit_or_meaning() -> None:
     """Every field of every section has a description."""
     for name, f in VirgoConfig.model_fields.items():
         section = getattr(VirgoConfig(), name)
-        if hasattr(section, "model_fields"):
+        if isinstance(section, BaseModel):
             assert type(section).__doc__, name  # a section is documented by its docstring
             for key, sub in type(section).model_fields.items():
                 assert sub.description, f"{name}.{key}"
@@ -96,7 +97,7 @@ def test_with_overrides_keeps_the_original() -> None:
     """Overrides make a new config; the old one is unchanged (frozen)."""
     a = VirgoConfig()
     b = with_overrides(a, ["controller.cruise_speed_mps=0.02"])
-    assert a.controller.cruise_speed_mps == 0.05 and b.controller.cruise_speed_mps == 0.02
+    assert a.controller.cruise_speed_mps == 0.03 and b.controller.cruise_speed_mps == 0.02
 
 
 def test_config_cli_show_and_check(tmp_path) -> None:

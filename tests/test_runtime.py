@@ -135,7 +135,7 @@ def test_shutdown_leaves_wheels_at_zero_mid_motion() -> None:
         return plant
 
     plant = run_virtual(main())
-    assert max(c.left for c in plant.commands) > 0.03  # it was moving
+    assert max(c.left for c in plant.commands) > 0.02  # it was moving
     assert plant.commands[-1].is_stop and plant.commands[-1].reason == "shutdown"
 
 
@@ -188,13 +188,13 @@ def test_set_params_validates_and_names_field() -> None:
 
     async def main() -> None:
         _clock, _world, _plant, rt = _setup(cfg)
-        new = rt.set_params({"controller.cruise_speed_mps": 0.03})
-        assert new["controller.cruise_speed_mps"] == 0.03
+        new = rt.set_params({"controller.cruise_speed_mps": 0.02})
+        assert new["controller.cruise_speed_mps"] == 0.02
         with pytest.raises(ConfigError, match="cruise_speed_mps"):
             rt.set_params({"controller.cruise_speed_mps": -1})
         with pytest.raises(ConfigError, match=r"robot\.track_m"):
             rt.set_params({"robot.track_m": 0.05})
-        assert rt.cfg.controller.cruise_speed_mps == 0.03  # the bad change lost nothing
+        assert rt.cfg.controller.cruise_speed_mps == 0.02  # the bad change lost nothing
 
     run_virtual(main())
 
@@ -205,7 +205,7 @@ def test_obstacle_avoided_with_stop_from_sensing_path() -> None:
     cfg = load_config()
 
     async def main():
-        clock, world, plant, rt = _setup(cfg, obstacles=[Box(0.4, -0.03, 0.08)])
+        clock, world, plant, rt = _setup(cfg, obstacles=[Box(0.4, -0.05, 0.08)])
         rt.goto(0.8, 0.0)
         await _run_until(rt, clock, 60.0, lambda: rt.mission_state != "active" and
                          clock.now() > 1.0)

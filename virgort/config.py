@@ -102,8 +102,10 @@ class DetectorConfig(Section):
         3, ge=1, le=1000,
         description="Consecutive samples over threshold to raise the flag, samples.",
     )
+    # ±90°: the whole half ahead. With ±60° a box met at a grazing angle (its face
+    # seen at 60–80° off the heading) was never flagged and was side-swiped.
     frontal_sector_deg: float = Field(
-        60.0, gt=0, le=180, description="Half-angle of the sector ahead that is gated in, deg."
+        90.0, gt=0, le=180, description="Half-angle of the sector ahead that is gated in, deg."
     )
     fit_k_ut_cm3: float = Field(
         5200.0, gt=0, description="Distance law |ΔB| = k·D^-n: k in µT·cm^n (paper eq. 6)."
@@ -173,7 +175,11 @@ class RatesConfig(Section):
 class ControllerConfig(Section):
     """Pure pursuit with the regulation that fits a ball (after Nav2 RPP)."""
 
-    cruise_speed_mps: float = Field(0.05, gt=0, description="Forward speed while tracking, m/s.")
+    cruise_speed_mps: float = Field(
+        0.03, gt=0,
+        description="Forward speed while tracking, m/s (below the stability speed, so a "
+        "routine stop may be abrupt, as in the paper's experiments).",
+    )
     lookahead_min_m: float = Field(
         0.12, gt=0, description="L1, minimum look-ahead (2 × robot diameter), m."
     )
@@ -247,9 +253,11 @@ class DrivetrainConfig(Section):
 class SafetyConfig(Section):
     """Maximum ages of inputs; an older input leads to a controlled stop."""
 
-    sensor_max_age_s: float = Field(0.1, gt=0, description="Magnetometer sample, s.")
-    pose_max_age_s: float = Field(0.15, gt=0, description="Pose, s.")
-    wheels_max_age_s: float = Field(0.1, gt=0, description="Controller's wheel target, s.")
+    # 0.25 s: 20 magnetometer periods, 7.5 mm of travel at cruise speed; tighter ages
+    # tripped on scheduling stalls of ~100 ms seen on a loaded 2-core machine.
+    sensor_max_age_s: float = Field(0.25, gt=0, description="Magnetometer sample, s.")
+    pose_max_age_s: float = Field(0.25, gt=0, description="Pose, s.")
+    wheels_max_age_s: float = Field(0.25, gt=0, description="Controller's wheel target, s.")
     target_max_age_s: float = Field(1.0, gt=0, description="Commander's target, s.")
     startup_grace_s: float = Field(
         2.0, ge=0, description="Time allowed for first inputs after start, s."
@@ -283,6 +291,10 @@ class SimConfig(Section):
     )
     watchdog_s: float = Field(
         0.2, gt=0, description="Stop the wheels when no drive command came for this long, s."
+    )
+    watchdog_decel_mps2: float = Field(
+        0.3, gt=0,
+        description="Deceleration of a watchdog stop while above the stability speed, m/s².",
     )
     seed: int = Field(1, description="Random seed for noise.")
     status_hz: float = Field(

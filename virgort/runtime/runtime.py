@@ -214,7 +214,7 @@ class Runtime:
         self.cfg = cfg
         self._apply_params(cfg)
         if any(k.startswith("detector.") for k in changes):
-            self.detector = Detector(cfg.detector)  # re-warms its reference window
+            self.detector.retune(cfg.detector)  # keeps the learnt Earth field
         self._emit({"type": "config", "changes": changes})
         return self.get_params()
 

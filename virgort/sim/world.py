@@ -488,6 +488,10 @@ class SimWorld:
             tl = min(max(r.target_left, -lim), lim)
             tr = min(max(r.target_right, -lim), lim)
         step = sim.motor_accel_mps2 * dt
+        if stale and abs(r.v) > sim.tumble_speed_mps:
+            # Like a careful firmware: a watchdog stop from speed brakes instead of
+            # tumbling the ball; below the stability speed it stops at once.
+            step = min(step, sim.watchdog_decel_mps2 * dt)
         r.left += min(max(tl - r.left, -step), step)
         r.right += min(max(tr - r.right, -step), step)
         v_prev = r.v
