@@ -15,7 +15,7 @@ from virgort.messages import WheelCommand
 from virgort.runtime.clock import LoopClock, run_virtual
 from virgort.runtime.plant import PlantPorts
 from virgort.runtime.runtime import Runtime
-from virgort.sim.plant import InProcessPlant
+from virgort.sim.plant import InProcessPlant, run_world
 from virgort.sim.world import Box, SimWorld
 
 
@@ -218,3 +218,27 @@ def test_obstacle_avoided_with_stop_from_sensing_path() -> None:
     # The first braking command carries the detection's timestamp exactly.
     first_brake = next(c for c in plant.commands if c.reason in ("brake", "stop"))
     assert first_brake.t == pytest.approx(ev["t_s"], abs=1e-4)
+
+
+def test_shutdown_from_speed_brakes_instead_of_tumbling() -> None:
+    """A shutdown while driving faster than the stability speed brakes to a standstill
+    before exiting, so the ball does not tumble, and the last command is zero."""
+    cfg = load_config(None, ["controller.cruise_speed_mps=0.06"])
+
+    async def main():
+        clock, world, plant, rt = _setup(cfg)
+        rt.goto(3.0, 0.0)
+        task = asyncio.create_task(rt.run())
+        await clock.sleep(4.0)
+        v_before = world.robots["r1"].v
+        t0 = clock.now()
+        rt.shutdown()
+        await task
+        # The plant outlives the runtime: let it act on the last command.
+        await run_world(world, clock, until=clock.now() + 0.5)
+        return v_before, clock.now() - t0, world.robots["r1"], plant
+
+    v_before, took, robot, plant = run_virtual(main())
+    assert v_before > 0.055
+    assert not robot.tumbled and abs(robot.v) < 1e-6
+    assert plant.commands[-1].is_stop and took < 2.0

@@ -152,7 +152,15 @@ class Runtime:
 
     async def _watch_shutdown(self) -> None:
         await self._shutdown.wait()
+        # Brake to a standstill first (a ball that is stopped abruptly from above its
+        # stability speed tumbles), then end the tasks; bounded so exit stays prompt.
+        deadline = self.clock.now() + self.SHUTDOWN_BRAKE_S
+        while self._moving() and self.clock.now() < deadline:
+            await self.clock.sleep(1.0 / self.cfg.rates.drivetrain_hz)
         raise _Shutdown
+
+    # Longest controlled braking before exit: 0.062 m/s at 0.15 m/s² takes 0.42 s.
+    SHUTDOWN_BRAKE_S = 1.0
 
     def _stop_wheels_now(self, reason: str) -> None:
         self._cmd_left = self._cmd_right = 0.0
@@ -461,7 +469,9 @@ class Runtime:
             self._held = None
             self._set_stale("controller", False)
             target = item.value
-        if self._estop:
+        if self._shutdown.is_set():
+            target = av.WheelTarget(0.0, 0.0, self._protective(), "shutdown")
+        elif self._estop:
             target = av.WheelTarget(0.0, 0.0, self._protective(), "estop")
         elif self.safe_stop is not None:
             target = av.WheelTarget(0.0, 0.0, self._protective(), f"safe_stop:{self.safe_stop}")
