@@ -151,8 +151,14 @@ def table(res: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
     return rows
 
 
+def _notes() -> str:
+    path = Path(__file__).with_name("notes.md")
+    return path.read_text() if path.is_file() else ""
+
+
 def render(res: dict[str, Any], notes: str) -> str:
     meta = res["meta"]
+    res = {k: v for k, v in res.items() if not (isinstance(v, dict) and "error" in v)}
     lines = [
         "# Performance",
         "",
@@ -178,7 +184,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--only", action="append", metavar="SECTION", help="run only these")
     p.add_argument("--no-doc", action="store_true", help="do not write docs/performance.md")
     p.add_argument("--doc", default=str(ROOT / "docs" / "performance.md"), metavar="FILE")
+    p.add_argument("--render", metavar="JSON", help="only re-render the doc from saved figures")
     args = p.parse_args(argv)
+    if args.render:
+        res = json.loads(Path(args.render).read_text())
+        Path(args.doc).write_text(render(res, _notes()))
+        return 0
     sections = _sections()
     chosen = args.only or list(sections)
     unknown = [s for s in chosen if s not in sections]
@@ -203,10 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1, default=str))
     if not args.no_doc:
-        notes_path = Path(__file__).with_name("notes.md")
-        notes = notes_path.read_text() if notes_path.is_file() else ""
-        ok = {k: v for k, v in res.items() if not (isinstance(v, dict) and "error" in v)}
-        Path(args.doc).write_text(render(ok, notes))
+        Path(args.doc).write_text(render(res, _notes()))
     for name in failed:
         sys.stderr.write(f"bench: {name} FAILED: {res[name]['error']}\n")
     return 1 if failed else 0
