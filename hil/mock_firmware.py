@@ -3,8 +3,9 @@
 `python -m hil.mock_firmware` opens a pty (printing the path to use as its first stdout
 line) or a given port, runs `FirmwareCore` on the project's plant model (`SimWorld`, see
 `hil.robot_model`) in real time, sends no faster than the baud rate allows (10 bits per
-byte) and injects faults on request, in both directions. Events (boot, watchdog trips,
-contacts, resets, disconnects, exit totals) go to stderr as JSON lines.
+byte) and injects faults on request, in both directions (SIGUSR1 resets the MCU now,
+SIGUSR2 unplugs the port now). Events (boot, watchdog trips, contacts, resets,
+disconnects, exit totals) go to stderr as JSON lines.
 """
 
 from __future__ import annotations
@@ -191,6 +192,8 @@ class MockFirmware:
                          delay_s=args.delay_ms / 1000.0)
         self.rx = RxLine(rng, corrupt=args.rx_corrupt_rate, drop=args.rx_drop_rate)
         self.stopping = False
+        self.reset_now = False  # SIGUSR1
+        self.disconnect_now = False  # SIGUSR2
         self._logged = 0
         self._contacts = 0
         self._target: tuple[float, float] | None = None
@@ -249,6 +252,12 @@ class MockFirmware:
                 if not self.tx.push(frame, now):
                     self.core.tx_dropped += 1
             self.tx.pump(self.port.fd, now)
+            if self.disconnect_now and self.port.fd is not None:
+                self.disconnect_now = False
+                disconnect_at = now
+            if self.reset_now:
+                self.reset_now = False
+                reset_at = now
             if disconnect_at is not None and now >= disconnect_at:
                 disconnect_at = None
                 self.port.close()
@@ -319,8 +328,16 @@ def main(argv: list[str] | None = None) -> int:
     def _stop(signum: int, frame: Any) -> None:
         fw.stopping = True
 
+    def _reset(signum: int, frame: Any) -> None:
+        fw.reset_now = True
+
+    def _disconnect(signum: int, frame: Any) -> None:
+        fw.disconnect_now = True
+
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGUSR1, _reset)
+    signal.signal(signal.SIGUSR2, _disconnect)
     return fw.run()
 
 

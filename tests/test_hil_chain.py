@@ -1,0 +1,269 @@
+"""The whole chain as on hardware, each part its own process: mock firmware (SimWorld) ↔
+pty ↔ `virgort bridge` ↔ Zenoh (127.0.0.1, scouting off, a free port per test) ↔
+`virgort run`, driven by `virgort cmd`. Missions complete through line faults in both
+directions, a firmware reset and an unplugged port. Run with -s to see the figures."""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import json
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from virgort.config import ZenohConfig
+from virgort.transport import codec
+from virgort.transport.keys import RobotKeys
+from virgort.transport.session import free_tcp_port, open_session
+
+pytestmark = [pytest.mark.hil, pytest.mark.zenoh]
+
+ROOT = Path(__file__).resolve().parents[1]
+# Process start-up on a busy 2-core machine can starve the others for ~100 ms; the
+# runtime's input ages are relaxed so such a hiccup does not cause a safe stop.
+RELAX = ["--set", "safety.sensor_max_age_s=0.3", "--set", "safety.pose_max_age_s=0.3",
+         "--set", "safety.wheels_max_age_s=0.3"]
+
+
+class Chain:
+    """Firmware, bridge and runtime for one robot on a private Zenoh endpoint."""
+
+    def __init__(self, robot: str, fw_args: list[str], run_args: list[str] = ()):
+        self.robot = robot
+        self.port = free_tcp_port()
+        self.common = ["--set", f'zenoh.discovery_endpoint="tcp/127.0.0.1:{self.port}"']
+        self.fw = subprocess.Popen(
+            [sys.executable, "-m", "hil.mock_firmware", *fw_args], cwd=ROOT,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.tty = self.fw.stdout.readline().strip()
+        assert self.tty, self.fw.communicate(timeout=5)
+        self.t_fw = time.monotonic()
+        self.bridge = self._virgort("bridge", "--robot", robot, "--serial", self.tty)
+        self.run = self._virgort("run", "--robot", robot, *RELAX, *run_args)
+        self.fw_err = ""
+
+    def _virgort(self, *argv: str) -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-m", "virgort", *argv, *self.common],
+                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+
+    def cmd(self, *words: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "virgort", "cmd", "--robot", self.robot, *words,
+             *self.common], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+    def status(self) -> dict:
+        out = self.cmd("status", "--json")
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout)["data"]
+
+    def session(self):
+        hub = f"tcp/127.0.0.1:{self.port}"
+        return open_session(ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,)))
+
+    def stop_firmware(self) -> list[dict]:
+        """SIGINT the firmware; its JSON events (the last is `exit`, with totals)."""
+        if self.fw.poll() is None:
+            self.fw.send_signal(signal.SIGINT)
+        _, self.fw_err = self.fw.communicate(timeout=10)
+        return [json.loads(x) for x in self.fw_err.splitlines() if x.startswith("{")]
+
+    def close(self) -> None:
+        for p in (self.run, self.bridge, self.fw):
+            if p.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    p.send_signal(signal.SIGINT)
+        for p in (self.run, self.bridge, self.fw):
+            try:
+                p.communicate(timeout=5)
+            except (subprocess.TimeoutExpired, ValueError):
+                p.kill()
+                with contextlib.suppress(Exception):
+                    p.communicate(timeout=5)
+
+
+@pytest.fixture
+def chain():
+    made: list[Chain] = []
+
+    def make(*args, **kw) -> Chain:
+        c = Chain(*args, **kw)
+        made.append(c)
+        return c
+
+    yield make
+    for c in made:
+        c.close()
+
+
+def _wait(pred, timeout: float, step: float = 0.05) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(step)
+    return pred()
+
+
+class Watch:
+    """The robot's mag and pose as they arrive on Zenoh (arrival time, monotonic)."""
+
+    def __init__(self, session, robot: str):
+        k = RobotKeys(robot)
+        self.mag: list[float] = []
+        self.poses: list[tuple[float, object]] = []
+        self._subs = [
+            session.declare_subscriber(k.mag, lambda s: self.mag.append(time.monotonic())),
+            session.declare_subscriber(k.pose, lambda s: self.poses.append(
+                (time.monotonic(), codec.decode_pose(s.payload.to_bytes())))),
+        ]
+
+    def x(self) -> float:
+        return self.poses[-1][1].x if self.poses else float("nan")
+
+    def max_jump_m(self) -> float:
+        """Largest step between consecutive poses (a re-anchoring error shows here)."""
+        ps = [p for _, p in self.poses]
+        return max((abs(b.x - a.x) + abs(b.y - a.y) for a, b in itertools.pairwise(ps)),
+                   default=0.0)
+
+
+def _paper_variant(tmp_path: Path) -> Path:
+    """paper_right.toml with the start moved 0.2 m along the run and 0.04 m/s cruise:
+    same cube, same side, same avoidance, ~25 s instead of ~37 s."""
+    text = (ROOT / "config/scenarios/paper_right.toml").read_text()
+    text, n = re.subn(r"(?m)^x_m = 0\.0$", "x_m = 0.2", text, count=1)
+    assert n == 1
+    text = text.replace("cruise_speed_mps = 0.03", "cruise_speed_mps = 0.04")
+    f = tmp_path / "paper_right_short.toml"
+    f.write_text(text)
+    return f
+
+
+def _exit(events: list[dict]) -> dict:
+    ex = [e for e in events if e["event"] == "exit"]
+    assert ex, "firmware did not report its totals"
+    return ex[-1]
+
+
+def test_paper_scenario_through_faulty_serial_reaches_its_target(chain, tmp_path):
+    """The paper's right-hand scenario run through the serial chain, with 1 % of frames
+    corrupted and 1 % dropped in both directions, avoids the cube (CCW) and reaches its
+    target with no contact; both sides count the CRC errors they caught."""
+    scen = _paper_variant(tmp_path)
+    faults = ["--corrupt-rate", "0.01", "--drop-rate", "0.01",
+              "--rx-corrupt-rate", "0.01", "--rx-drop-rate", "0.01"]
+    c = chain("hilp", ["--scenario", str(scen), *faults], ["--scenario", str(scen)])
+    out = c.cmd("goto", "0.8", "0.0")
+    assert out.returncode == 0, out.stdout + out.stderr
+    t_go = time.monotonic()
+    idle = c.cmd("wait-idle", "--timeout", "60", "--json", timeout=70)
+    t_done = time.monotonic()
+    st = c.status()
+    events = c.stop_firmware()
+    assert idle.returncode == 0, idle.stdout + idle.stderr
+    assert json.loads(idle.stdout)["state"] == "reached"
+    robot = _exit(events)["robot"]
+    assert robot["contacts"] == 0 and not robot["tumbled"]
+    assert abs(robot["x_m"] - 0.8) < 0.05 and abs(robot["y_m"]) < 0.05
+    assert robot["min_clearance_m"] > 0.0
+    assert st["avoidance_events"] >= 1
+    plant = st["plant"]
+    assert plant["contact"] is False and plant["tumbled"] is False
+    cnt = plant["counters"]
+    assert cnt["crc_errors"] + cnt["framing_errors"] > 0 and cnt["lost_frames"] > 0
+    assert cnt["fw_crc_errors"] + cnt["fw_framing_errors"] > 0
+    ex = _exit(events)
+    fps = ex["tx"]["frames"] / ex["elapsed_s"]
+    print(f"\npaper_right (start 0.2 m, 0.04 m/s) reached in {t_done - t_go:.1f} s; "
+          f"clearance {robot['min_clearance_m'] * 100:.2f} cm; firmware→host {fps:.0f} "
+          f"frames/s; host caught {cnt['crc_errors']} CRC + {cnt['framing_errors']} framing "
+          f"errors, lost {cnt['lost_frames']}; firmware caught {cnt['fw_crc_errors']} CRC + "
+          f"{cnt['fw_framing_errors']} framing (injected {ex['rx_line']['corrupted']} "
+          f"corrupt, {ex['rx_line']['dropped']} dropped of {ex['rx_line']['frames']})")
+
+
+def test_corrupt_commands_are_counted_and_never_acted_on(chain):
+    """With 10 % of bridge→firmware frames hit by a bit error, the firmware counts CRC
+    errors, reports them on Zenoh, and only ever applies wheel targets the runtime sent."""
+    c = chain("hilc", ["--rx-corrupt-rate", "0.1", "--log-targets"])
+    out = c.cmd("goto", "0.1", "0.0")
+    assert out.returncode == 0, out.stdout + out.stderr
+    idle = c.cmd("wait-idle", "--timeout", "30", timeout=40)
+    st = c.status()
+    events = c.stop_firmware()
+    assert idle.returncode == 0, idle.stdout + idle.stderr
+    rx = _exit(events)["rx"]
+    corrupted = _exit(events)["rx_line"]["corrupted"]
+    assert corrupted > 10
+    assert rx["crc_errors"] + rx["framing_errors"] >= corrupted
+    assert st["plant"]["counters"]["fw_crc_errors"] > 0
+    # A one-bit error that got through would show as a target off the motor range or
+    # as a left/right pair the runtime's tracking never produces; none may appear.
+    vmax = 0.062
+    targets = [(e["left"], e["right"]) for e in events if e["event"] == "target"]
+    assert targets and all(abs(a) <= vmax and abs(b) <= vmax for a, b in targets)
+    print(f"\n{corrupted} corrupted commands injected; firmware caught {rx['crc_errors']} "
+          f"CRC + {rx['framing_errors']} framing errors; {len(targets)} target changes")
+
+
+def test_chain_recovers_after_a_firmware_reset(chain):
+    """A firmware reset mid-mission stops the wheels; the bridge re-anchors odometry, the
+    pose on Zenoh does not jump, and the goto still completes."""
+    c = chain("hilr", [])
+    with c.session() as s:
+        w = Watch(s, "hilr")
+        assert c.cmd("goto", "0.2", "0.0").returncode == 0
+        assert _wait(lambda: w.x() > 0.06, 20)
+        c.fw.send_signal(signal.SIGUSR1)
+        t_reset = time.monotonic()
+        idle = c.cmd("wait-idle", "--timeout", "30", timeout=40)
+        st = c.status()
+        jump = w.max_jump_m()
+        after = [t for t in w.mag if t > t_reset]
+    events = c.stop_firmware()
+    assert idle.returncode == 0, idle.stdout + idle.stderr
+    assert [e for e in events if e["event"] == "boot" and e.get("cause") == 2]
+    robot = _exit(events)["robot"]
+    assert abs(robot["x_m"] - 0.2) < 0.05
+    assert st["plant"]["counters"]["firmware_resets"] == 1
+    assert jump < 0.005
+    assert after and after[0] - t_reset < 1.0
+    print(f"\nreset: mag again after {(after[0] - t_reset) * 1000:.0f} ms; largest pose "
+          f"step {jump * 1000:.1f} mm; final x {robot['x_m']:.3f} m")
+
+
+def test_chain_recovers_after_the_port_disappears(chain):
+    """The port vanishes for 1 s mid-mission: the bridge reopens it, data flows on Zenoh
+    again soon after the port is back, and the goto still completes."""
+    c = chain("hild", ["--disconnect-for", "1.0"])
+    with c.session() as s:
+        w = Watch(s, "hild")
+        assert c.cmd("goto", "0.2", "0.0").returncode == 0
+        assert _wait(lambda: w.x() > 0.06, 20)
+        c.fw.send_signal(signal.SIGUSR2)
+        idle = c.cmd("wait-idle", "--timeout", "30", timeout=40)
+        st = c.status()
+        mags = list(w.mag)
+    events = c.stop_firmware()
+    assert idle.returncode == 0, idle.stdout + idle.stderr
+    back = [e["t"] for e in events if e["event"] == "reconnect"]
+    gone = [e["t"] for e in events if e["event"] == "disconnect"]
+    assert back and gone
+    first = [t for t in mags if t > back[0]]
+    assert first, "no data on Zenoh after the port came back"
+    reconnect_s = first[0] - back[0]
+    gap = [t for t in mags if gone[0] < t < back[0]]
+    assert not gap  # nothing can arrive while the port is away
+    assert reconnect_s < 1.5  # retry every serial.reconnect_s = 0.5 s, plus the open
+    assert st["plant"]["counters"]["reconnects"] == 1
+    robot = _exit(events)["robot"]
+    assert abs(robot["x_m"] - 0.2) < 0.05 and robot["contacts"] == 0
+    print(f"\nport back → mag on Zenoh after {reconnect_s * 1000:.0f} ms; "
+          f"final x {robot['x_m']:.3f} m")
