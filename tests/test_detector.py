@@ -589,3 +589,32 @@ def _figures() -> None:  # pragma: no cover - a report, not a test
 
 if __name__ == "__main__":  # pragma: no cover
     _figures()
+
+
+def test_another_robot_ahead_is_flagged_at_its_bearing() -> None:
+    """Another robot's opposing magnets push field away from it; a reading from straight
+    behind is read as that robot ahead, so the flag rises with α on the robot's side."""
+    import numpy as np
+
+    from virgort.config import DetectorConfig, VirgoConfig
+    from virgort.detector import Detector
+    from virgort.messages import MagSample
+    from virgort.sim.world import MagneticsFieldModel
+
+    field = MagneticsFieldModel(VirgoConfig())
+    for side in (+1, -1):
+        det = Detector(DetectorConfig())
+        flagged = None
+        for k in range(600):
+            # The other robot closes in from 40 cm ahead at 20° to one side.
+            r = 0.40 - k * 0.0005
+            rel = (r * math.cos(math.radians(20 * side)), r * math.sin(math.radians(20 * side)))
+            b = np.asarray(field.robot(rel, math.pi)) if k > 150 else np.zeros(3)
+            d = det.update(MagSample(k / 80, k, 30e-6 + b[0], b[1], -40e-6 + b[2], 0.0))
+            if d.flagged:
+                flagged = (r, d.alpha)
+                break
+        assert flagged is not None, "another robot was never flagged"
+        r_at, alpha = flagged
+        assert r_at > 0.09  # well before the shells (6 cm apart at contact) touch
+        assert math.copysign(1, alpha) == side and abs(math.degrees(alpha) - 20 * side) < 15

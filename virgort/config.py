@@ -153,6 +153,12 @@ class DetectorConfig(Section):
         2400, ge=1,
         description="A flag held longer than this re-bases the reference, samples.",
     )
+    robot_sector_deg: float = Field(
+        60.0, ge=0, le=90,
+        description="A reading within this half-angle of straight *behind* is taken as "
+        "another robot's magnet assembly ahead (its field points away from it), deg; "
+        "0 turns this off.",
+    )
 
     @model_validator(mode="after")
     def _hysteresis(self) -> DetectorConfig:

@@ -87,6 +87,7 @@ class Detector:
         self._release = cfg.release_ut * UT
         self._admit = cfg.admit_ut * UT
         self._sector = math.radians(cfg.frontal_sector_deg)
+        self._robot_rear = math.pi - math.radians(cfg.robot_sector_deg)
         self._vertical = cfg.vertical_axis
         self._max_field = cfg.max_field_ut * UT
         self._compensate = cfg.compensate_yaw
@@ -225,6 +226,12 @@ class Detector:
             al.popleft()
         al_h = sum(al, 0j)
         alpha = math.atan2(al_h.imag, al_h.real)
+        if abs(alpha) > self._robot_rear:
+            # Steel bends the assembly's own field toward itself, but another robot's
+            # opposing magnets push field out of their mid-plane, away from it: a
+            # distortion from straight behind is another VIRGO ahead (a robot that
+            # drives forward does not close in on steel from behind).
+            alpha -= math.copysign(math.pi, alpha)
 
         warm = n >= self._window_n
         if warm:
