@@ -202,7 +202,11 @@ def test_corrupt_commands_are_counted_and_never_acted_on(chain):
     rx = _exit(events)["rx"]
     corrupted = _exit(events)["rx_line"]["corrupted"]
     assert corrupted > 10
-    assert rx["crc_errors"] + rx["framing_errors"] >= corrupted
+    caught = sum(rx[k] for k in ("crc_errors", "framing_errors", "version_errors",
+                                 "length_errors", "type_errors"))
+    # Each damaged frame is at least one counted error, except a damaged first fragment
+    # after the firmware starts, which is taken for a frame joined halfway.
+    assert caught >= corrupted - 1
     assert st["plant"]["counters"]["fw_crc_errors"] > 0
     # A one-bit error that got through would show as a target off the motor range or
     # as a left/right pair the runtime's tracking never produces; none may appear.
