@@ -546,8 +546,9 @@ def to_toml(cfg: VirgoConfig, *, comments: bool = True) -> str:
             continue
         section = getattr(cfg, name)
         lines.append("")
-        if comments and type(section).__doc__:
-            lines.append(f"# {type(section).__doc__.strip().splitlines()[0]}")
+        doc = type(section).__doc__
+        if comments and doc:
+            lines.append(f"# {doc.strip().splitlines()[0]}")
         lines.append(f"[{name}]")
         sub = type(section).model_fields
         for key, v in value.items():

@@ -162,7 +162,7 @@ async def _sim_main(cfg: VirgoConfig, zc: Any, world: Any, robots: list[str],
         sys.stderr.write(f"virgort sim: serving {', '.join(robots)}\n")
         sys.stderr.flush()
         world_task = asyncio.create_task(run_world(world, clock), name="world")
-        waits = [asyncio.create_task(stop.wait(), name="stop")]
+        waits: list[asyncio.Task[object]] = [asyncio.create_task(stop.wait(), name="stop")]
         if duration is not None:
             waits.append(asyncio.create_task(asyncio.sleep(duration), name="duration"))
         done, _pending = await asyncio.wait([world_task, *waits],
@@ -172,8 +172,9 @@ async def _sim_main(cfg: VirgoConfig, zc: Any, world: Any, robots: list[str],
         for t in (world_task, *waits):
             with contextlib.suppress(asyncio.CancelledError):
                 await t
-        if world_task in done and world_task.exception() is not None:
-            raise world_task.exception()
+        world_exc = world_task.exception() if world_task in done else None
+        if world_exc is not None:
+            raise world_exc
         summary = world.summary()
         sys.stderr.write("virgort sim: " + json.dumps(summary, default=str) + "\n")
         return EXIT_OK

@@ -8,6 +8,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from matplotlib.artist import Artist
+
     from virgort.cli.harness import ScenarioResult
 
 
@@ -59,7 +61,7 @@ def plot_scenario(result: ScenarioResult, path: str | Path) -> Path:
     verdict = "success" if result.success else "FAILED"
     ax.set_title(f"{result.name}: {verdict}")
     handles, labels = ax.get_legend_handles_labels()
-    seen: dict[str, object] = {}
+    seen: dict[str, Artist] = {}
     for h, lab in zip(handles, labels, strict=False):
         seen.setdefault(lab, h)
     ax.legend(seen.values(), seen.keys(), loc="best", fontsize=8)

@@ -71,7 +71,7 @@ class SensorAssembly:
             br_T=cfg.br_T,
             misalignment_rad=math.radians(cfg.misalignment_deg),
             misalignment_azimuth_rad=math.radians(cfg.misalignment_azimuth_deg),
-            sensor_offset_m=tuple(cfg.sensor_offset_m),
+            sensor_offset_m=cfg.sensor_offset_m,
         )
 
     @property

@@ -143,7 +143,8 @@ def run_calibration(
     background = np.array([30e-6, 0.0, -40e-6]) + asm.field_at_sensor()
     h = 0.5 * s.box_size_m
     results = []
-    all_d, all_m = [], []
+    all_d: list[float] = []
+    all_m: list[float] = []
     for deg in s.designed_deg:
         a = math.radians(deg)
         ref = background + rng.normal(0.0, sigma, (s.reference_samples, 3)).mean(axis=0)

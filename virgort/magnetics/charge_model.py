@@ -22,7 +22,7 @@ _INV_4PI = 1.0 / (4.0 * np.pi)
 _WEIGHT3 = np.stack([-_WEIGHT, -_WEIGHT, _WEIGHT])
 
 
-def prism_field_local(p: FloatArray, half: FloatArray, j: FloatArray) -> FloatArray:
+def prism_field_local(p: FloatArray, half: FloatArray, j: FloatArray | float) -> FloatArray:
     """B (T) of axis-aligned prisms centred at the origin, polarised along +z.
 
     p: (..., 3) field points in the prism's own frame, m; half: (..., 3) half side

@@ -22,7 +22,7 @@ DEFAULT_ANGLES_RAD = tuple(np.radians(np.arange(-45.0, 45.0 + 1e-9, 5.0)))
 
 def wall_sweep(
     magnets: Sequence[MagnetSpec],
-    separations_m: Sequence[float],
+    separations_m: Sequence[float] | FloatArray,
     distances_m: Sequence[float],
     alphas_rad: Sequence[float],
     br_T: float = DEFAULT_BR_T,
@@ -142,6 +142,8 @@ def optimize(
     out: list[Optimum] = []
     for i, m in enumerate(magnets):
         j = int(np.argmax(obj[i]))
+        cs: float | None
+        co: float | None
         if allowed.any():
             masked = np.where(allowed, obj[i], -np.inf)
             k = int(np.argmax(masked))

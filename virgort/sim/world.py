@@ -77,7 +77,7 @@ def nearest_point(obstacle: Obstacle, px: float, py: float) -> tuple[float, floa
 # Field models: what an obstacle or another robot adds at our sensor (body frame, T)
 
 
-Vec3 = Sequence[float]  # (3,) array or tuple, T
+Vec3 = np.ndarray | tuple[float, float, float]  # (3,) array or tuple, T
 
 
 class FieldModel(Protocol):
@@ -215,7 +215,7 @@ class TabulatedFieldModel:
     def self_residual(self) -> np.ndarray:
         return self._residual
 
-    def _line(self, table: dict, x: float, fn: Callable[[float], np.ndarray]) -> tuple:
+    def _line(self, table: dict, x: float, fn: Callable[[float], Vec3]) -> tuple:
         f = x / self.STEP_1D_M
         i = math.floor(f)
         a = f - i
@@ -334,7 +334,9 @@ class SimRobot:
         return self.tumble is not None
 
 
-Callback = Callable[[str, object], None]
+MagCallback = Callable[[str, MagSample], None]
+PoseCallback = Callable[[str, Pose], None]
+StatusCallback = Callable[[str, PlantStatus], None]
 
 
 class SimWorld:
@@ -365,7 +367,8 @@ class SimWorld:
         self._noise_buf: list[list[float]] = []
         self._residual = tuple(float(c) for c in self.field.self_residual())
         self._ranges()
-        self._subs: dict[str, list[tuple[Callback | None, Callback | None, Callback | None]]] = {}
+        self._subs: dict[str, list[tuple[MagCallback | None, PoseCallback | None,
+                                         StatusCallback | None]]] = {}
         self.started = False
         self.reset_time(start)
 
@@ -409,8 +412,9 @@ class SimWorld:
         self._noise_buf.append([])
         return r
 
-    def subscribe(self, robot_id: str, *, on_mag: Callback | None = None,
-                  on_pose: Callback | None = None, on_status: Callback | None = None) -> None:
+    def subscribe(self, robot_id: str, *, on_mag: MagCallback | None = None,
+                  on_pose: PoseCallback | None = None,
+                  on_status: StatusCallback | None = None) -> None:
         """Call `on_x(robot_id, sample)` as each of the robot's samples is produced.
         Callbacks run inside `advance_to` and must not block."""
         if robot_id not in self.robots:
@@ -581,9 +585,13 @@ class SimWorld:
         self._reach_wall = reach(lambda d: float(np.linalg.norm(fm.wall(d, 0.0))), 0.03)
         self._reach_robot = reach(lambda d: float(np.linalg.norm(fm.robot((d, 0.0), 0.0))),
                                   2 * self.radius)
+
+        def reach_box(sz: float) -> float:
+            return reach(lambda d: float(np.linalg.norm(fm.box((d + sz / 2, 0.0), sz, 0.0))),
+                         0.03)
+
         self._reach_box = {
-            size: reach(lambda d, sz=size: float(np.linalg.norm(
-                fm.box((d + sz / 2, 0.0), sz, 0.0))), 0.03)
+            size: reach_box(size)
             for size in {ob.size_m for ob in self.obstacles if isinstance(ob, Box)}
         }
 
