@@ -244,9 +244,9 @@ def test_chain_recovers_after_a_firmware_reset(chain):
 
 
 def test_chain_recovers_after_the_port_disappears(chain):
-    """The port vanishes for 1 s mid-mission: the bridge reopens it, data flows on Zenoh
+    """The port vanishes for 1.2 s mid-mission: the bridge reopens it, data flows on Zenoh
     again soon after the port is back, and the goto still completes."""
-    c = chain("hild", ["--disconnect-for", "1.0"])
+    c = chain("hild", ["--disconnect-for", "1.2"])  # not a multiple of the 0.5 s retry
     with c.session() as s:
         w = Watch(s, "hild")
         assert c.cmd("goto", "0.2", "0.0").returncode == 0
