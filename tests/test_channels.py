@@ -118,3 +118,22 @@ def test_fifo_rejects_zero_size() -> None:
     """A FIFO must hold at least one item."""
     with pytest.raises(ValueError, match="maxsize"):
         Fifo("q", FakeClock(), maxsize=0)
+
+
+def test_post_threadsafe_is_seen_by_readers_without_waking() -> None:
+    """A value posted from another thread becomes the newest item at the next read,
+    stamped at its arrival on the real clock; only the newest of several is kept."""
+    import threading
+
+    from virgort.runtime.clock import MonotonicClock
+
+    clock = MonotonicClock()
+    ch: Latest[int] = Latest("pose", clock)
+    t0 = clock.now()
+    th = threading.Thread(target=lambda: [ch.post_threadsafe(i) for i in range(5)])
+    th.start()
+    th.join()
+    item = ch.get()
+    assert item is not None and item.value == 4 and item.seq == 1
+    assert t0 <= item.t <= clock.now()
+    assert ch.get() is item  # nothing new since

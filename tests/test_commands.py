@@ -58,6 +58,9 @@ class FakeRuntime:
         return {"mode": "idle", "estop": self.estopped, "mission": {"state": "idle"},
                 "age": math.inf}
 
+    def reset_stats(self):
+        self.calls.append(("reset_stats",))
+
     def get_params(self):
         return dict(self.params)
 
@@ -304,3 +307,12 @@ def test_server_alive_after_fuzz(rig):
     """After everything above, the endpoint still answers status."""
     assert rig.call("status")["ok"] is True
     assert RobotKeys("r1").cmd("status").endswith("cmd/status")
+
+
+def test_status_can_reset_task_stats(rig) -> None:
+    """`status {"reset_stats": true}` answers the status, then resets the statistics;
+    a wrong type for the flag is a bad_request naming it."""
+    assert rig.call("status", {"reset_stats": True})["ok"] is True
+    assert ("reset_stats",) in rig.fake.calls
+    bad = rig.call("status", {"reset_stats": "yes"})
+    assert bad["ok"] is False and bad["error"]["field"] == "reset_stats"

@@ -9,12 +9,13 @@ FIFO drops (and counts) rather than making the sender wait. Errors follow trio:
 from __future__ import annotations
 
 import asyncio
+import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Generic, TypeVar
 
 from virgort.errors import ChannelClosed, PeerGone
-from virgort.runtime.clock import Clock
+from virgort.runtime.clock import Clock, MonotonicClock
 
 T = TypeVar("T")
 
@@ -54,6 +55,27 @@ class Latest(Generic[T]):
         self._unread = False
         self._closed = False
         self._changed = asyncio.Event()
+        # Values posted from another thread wait here (deque append/popleft are atomic)
+        # until a reader on the loop takes them: no loop wake-up per value.
+        self._inbox: deque[tuple[T, float | None]] = deque(maxlen=1)
+        self._stamp_in_thread = isinstance(clock, MonotonicClock)
+
+    def post_threadsafe(self, value: T) -> None:
+        """From any thread: make `value` the newest item without waking the event loop.
+
+        For state that readers poll (pose, plant status): readers see it at their next
+        read. The stamp is the arrival time when the channel runs on the real monotonic
+        clock (else the time a reader takes it). Waiters in `wait_newer` are not woken:
+        use `loop.call_soon_threadsafe(channel.send, value)` for event-driven readers.
+        """
+        self._inbox.append((value, time.monotonic() if self._stamp_in_thread else None))
+
+    def _pull(self) -> None:
+        try:
+            value, t = self._inbox.popleft()
+        except IndexError:
+            return
+        self.send(value, t=t)
 
     def send(self, value: T, *, t: float | None = None) -> Stamped[T]:
         """Publish `value` (stamped now, or at `t` when the source measured it)."""
@@ -70,6 +92,8 @@ class Latest(Generic[T]):
 
     def get(self) -> Stamped[T] | None:
         """The newest item, or None if nothing was ever sent."""
+        if self._inbox:
+            self._pull()
         if self._item is not None and self._unread:
             self._unread = False
             self._reads += 1
@@ -77,10 +101,14 @@ class Latest(Generic[T]):
 
     def peek(self) -> Stamped[T] | None:
         """The newest item without marking it read."""
+        if self._inbox:
+            self._pull()
         return self._item
 
     def age(self) -> float:
         """Seconds since the newest item's stamp; infinite if nothing was sent."""
+        if self._inbox:
+            self._pull()
         if self._item is None:
             return float("inf")
         return self._clock.now() - self._item.t

@@ -226,6 +226,11 @@ class Runtime:
         self._emit({"type": "config", "changes": changes})
         return self.get_params()
 
+    def reset_stats(self) -> None:
+        """Start every task's timing statistics afresh."""
+        for s in self.stats.values():
+            s.reset()
+
     def add_event_listener(self, fn: Callable[[dict[str, Any]], None]) -> None:
         self._listeners.append(fn)
 
@@ -270,7 +275,9 @@ class Runtime:
                 "watchdog_stopped": plant.value.watchdog_stopped,
                 "faults": list(plant.value.faults), "counters": dict(plant.value.counters),
             },
-            "tasks": {k: s.summary().as_dict() for k, s in self.stats.items()},
+            # Recomputed at most once a second of cycles: percentiles cost ~0.2 ms.
+            "tasks": {k: s.summary(max_stale_cycles=int(s.rate_hz)).as_dict()
+                      for k, s in self.stats.items()},
             "channels": {
                 c.name: asdict(c.statistics())
                 for c in (self.ports.mag, self.ports.pose, self.detection, self.avoid,
@@ -333,8 +340,7 @@ class Runtime:
             self._flagged = det.flagged
             if rising:
                 self._on_obstacle(now, det)
-            if stats.cycles:
-                stats._exec[(stats.cycles - 1) % stats._cap] = time.perf_counter() - w0
+            stats.record_exec(time.perf_counter() - w0)
 
     def _on_obstacle(self, now: float, det: Detection) -> None:
         pose_item = self.ports.pose.peek()

@@ -42,6 +42,8 @@ class LoopStats:
         self.overruns = 0
         self._max_late = 0.0
         self._max_exec = 0.0
+        self._cached: LoopSummary | None = None
+        self._cached_n = 0
 
     def record(self, late_s: float, exec_s: float) -> None:
         i = self._n % self._cap
@@ -55,6 +57,13 @@ class LoopStats:
         if late_s + exec_s > self.period:
             self.overruns += 1
 
+    def record_exec(self, exec_s: float) -> None:
+        """Set the execution time of the cycle recorded last (event-driven tasks)."""
+        if self._n:
+            self._exec[(self._n - 1) % self._cap] = exec_s
+            if exec_s > self._max_exec:
+                self._max_exec = exec_s
+
     @property
     def cycles(self) -> int:
         return self._n
@@ -63,12 +72,23 @@ class LoopStats:
         return self._late[: min(self._n, self._cap)].copy()
 
     def reset(self) -> None:
+        self._cached = None
         self._n = 0
         self.overruns = 0
         self._max_late = 0.0
         self._max_exec = 0.0
 
-    def summary(self) -> LoopSummary:
+    def summary(self, *, max_stale_cycles: int | None = None) -> LoopSummary:
+        """Percentiles over the ring buffer. With `max_stale_cycles`, a summary computed
+        no more than that many cycles ago is reused (status is asked for often)."""
+        if (max_stale_cycles is not None and self._cached is not None
+                and 0 <= self._n - self._cached_n <= max_stale_cycles):
+            return self._cached
+        self._cached_n = self._n
+        self._cached = self._summary()
+        return self._cached
+
+    def _summary(self) -> LoopSummary:
         k = min(self._n, self._cap)
         if k == 0:
             return LoopSummary(self.name, self.rate_hz, 0, 0, 0, 0, 0, 0, 0, 0)

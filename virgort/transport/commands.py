@@ -42,6 +42,7 @@ class CommandTarget(Protocol):
     def estop(self) -> None: ...
     def reset(self) -> None: ...
     def status(self) -> dict: ...
+    def reset_stats(self) -> None: ...
     def get_params(self) -> dict: ...
     def set_params(self, changes: dict) -> dict: ...
 
@@ -71,13 +72,19 @@ class EmptyReq(_Req):
     pass
 
 
+class StatusReq(_Req):
+    # Start the task timing statistics afresh after this reply (benchmarks measure a
+    # window, not the process's whole life with its start-up).
+    reset_stats: bool = False
+
+
 class ConfigReq(_Req):
     set: dict[str, Any] | None = None
 
 
 REQUESTS: dict[str, type[_Req]] = {
     "goto": GotoReq, "waypoints": WaypointsReq, "stop": EmptyReq, "resume": EmptyReq,
-    "estop": EmptyReq, "reset": EmptyReq, "status": EmptyReq, "config": ConfigReq,
+    "estop": EmptyReq, "reset": EmptyReq, "status": StatusReq, "config": ConfigReq,
 }
 assert set(REQUESTS) == set(VERBS)
 
@@ -286,7 +293,11 @@ class CommandServer:
             getattr(t, verb)()
             return {"accepted": verb}
         if verb == "status":
-            return t.status()
+            assert isinstance(req, StatusReq)
+            data = t.status()
+            if req.reset_stats:
+                t.reset_stats()
+            return data
         if verb == "config":
             assert isinstance(req, ConfigReq)
             if req.set:

@@ -63,13 +63,18 @@ class ZenohPlant:
         subs: list[Any] = []
 
         def deliver(kind: str, send: Callable[[Any], Any],
-                    decode: Callable[[bytes], Any]) -> Callable[[zenoh.Sample], None]:
+                    decode: Callable[[bytes], Any],
+                    wake: bool = True) -> Callable[[zenoh.Sample], None]:
             def on_sample(sample: zenoh.Sample) -> None:  # Zenoh's thread: never block
                 try:
                     value = decode(sample.payload.to_bytes())
                 except codec.DecodeError as exc:
                     self.counters["bad_payload"] += 1
                     log.debug("%s: bad payload dropped: %s", kind, exc)
+                    return
+                if not wake:
+                    send(value)  # post_threadsafe: no loop wake-up, readers poll
+                    self.counters[kind] += 1
                     return
                 try:
                     loop.call_soon_threadsafe(send, value)
@@ -82,11 +87,16 @@ class ZenohPlant:
         try:
             subs.append(self._session.declare_subscriber(
                 self.keys.mag, deliver("mag", ports.mag.send, codec.decode_mag)))
+            # The sensing task waits on each magnetometer sample, so those wake the loop;
+            # pose and plant status are polled (controller 50 Hz, commander 10 Hz), so
+            # they are only posted: ~110 fewer loop wake-ups a second.
             subs.append(self._session.declare_subscriber(
-                self.keys.pose, deliver("pose", ports.pose.send, codec.decode_pose)))
+                self.keys.pose,
+                deliver("pose", ports.pose.post_threadsafe, codec.decode_pose, wake=False)))
             subs.append(self._session.declare_subscriber(
                 self.keys.plant_status,
-                deliver("status", ports.status.send, codec.decode_plant_status)))
+                deliver("status", ports.status.post_threadsafe, codec.decode_plant_status,
+                        wake=False)))
             subs.append(self._session.liveliness().declare_subscriber(
                 self.keys.alive_plant, self._on_live, history=True))
         except zenoh.ZError as exc:
