@@ -237,3 +237,12 @@ def test_every_type_has_a_documented_size():
     """Every message type's payload size matches the table in docs/serial-protocol.md."""
     sizes = {0x01: 4, 0x02: 4, 0x03: 3, 0x10: 16, 0x11: 20, 0x12: 24, 0x20: 21}
     assert {t: c.LAYOUT.size for t, c in MESSAGES.items()} == sizes
+
+
+@given(st.binary(max_size=300))
+def test_crc16_agrees_with_the_crc_package(data: bytes) -> None:
+    """The stdlib CRC used on the wire is the catalogued CRC-16/CCITT-FALSE (IBM-3740)
+    as computed by the independent `crc` package."""
+    from crc import Calculator, Crc16
+
+    assert crc16(data) == Calculator(Crc16.IBM_3740).checksum(data)
