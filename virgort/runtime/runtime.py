@@ -315,25 +315,19 @@ class Runtime:
     # -- sensing: paced by the magnetometer's own data rate
 
     async def _sensing(self) -> None:
+        # The sample's age is watched by the controller's tick, not by a timeout here:
+        # a timer armed and cancelled per sample cost ~5 % of a run.
         stats = self.stats["sensing"]
-        max_age = self.cfg.safety.sensor_max_age_s
         last_seq = 0
         last_t: float | None = None
         while True:
-            try:
-                # asyncio.timeout, not wait_for: 3.11's wait_for can swallow a cancel.
-                async with asyncio.timeout(max_age):
-                    item = await self.ports.mag.wait_newer(last_seq)
-            except TimeoutError:
-                self._set_stale("sensor", True)
-                continue
+            item = await self.ports.mag.wait_newer(last_seq)
             w0 = time.perf_counter()
             now = self.clock.now()
             if last_t is not None:
                 stats.record(max(0.0, (now - last_t) - stats.period), 0.0)
             last_t = now
             last_seq = item.seq
-            self._set_stale("sensor", False)
             det = self.detector.update(item.value)
             self.detection.send(det)
             rising = det.flagged and not self._flagged
@@ -425,9 +419,14 @@ class Runtime:
     # -- controller
 
     def _controller_tick(self, now: float) -> None:
+        safety = self.cfg.safety
         pose_item = self.ports.pose.get()
-        pose_stale = pose_item is None or now - pose_item.t > self.cfg.safety.pose_max_age_s
+        pose_stale = (now - pose_item.t > safety.pose_max_age_s if pose_item
+                      else self._grace_over(now))
         self._set_stale("pose", pose_stale)
+        mag = self.ports.mag.peek()
+        mag_stale = now - mag.t > safety.sensor_max_age_s if mag else self._grace_over(now)
+        self._set_stale("sensor", mag_stale)
         goal_item = self.goal.peek()
         goal_stale = goal_item is None or now - goal_item.t > self.cfg.safety.target_max_age_s
         self._set_stale("goal", goal_stale and self._grace_over(now))
