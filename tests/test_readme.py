@@ -33,5 +33,5 @@ def test_ci_runs_the_readme_test_command_verbatim() -> None:
 def test_linked_docs_exist() -> None:
     """Every docs/ page the README links to is there."""
     text = (ROOT / "README.md").read_text()
-    for link in set(re.findall(r"\]\((docs/[^)]+)\)", text)):
+    for link in set(re.findall(r"\]\((docs/[^)#]+)[^)]*\)", text)):
         assert (ROOT / link).is_file(), link
