@@ -97,10 +97,14 @@ def table(res: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
     if sim:
         for name, v in sim.items():
             a, b = v["runtime_plus_plant"], v["plant_alone"]
-            rows.append((f"simulation {name} ({v['robots']} robot(s)): × real time",
+            rows.append((f"simulation {name} ({v['robots']} robot(s)): × real time, "
+                         "runtime + plant (warm)",
                          _f(a["realtime_factor"], 0), f"{_f(b['realtime_factor'], 0)} "
                          "(plant alone)", _ratio(a["realtime_factor"], b["realtime_factor"]),
                          "≥ 200×"))
+            if "cold_realtime_factor" in a:
+                rows.append((f"simulation {name}: first run in a process (builds field "
+                             "tables)", _f(a["cold_realtime_factor"], 0), "", "", ""))
     mg = res.get("magnetics")
     if mg:
         rows.append((f"design sweep, {mg['sweep_evaluations']} evaluations, s",

@@ -70,11 +70,16 @@ def run(quick: bool) -> dict[str, Any]:
         cases = {"paper_right": shipped_scenario("paper_right"),
                  "paper_left": shipped_scenario("paper_left"), "fleet10": ten}
         for name, path in cases.items():
-            res = load_and_run(path)
+            # The first run in a process also builds the field tables and warms caches
+            # (a one-time cost): report it, then the median of warm runs.
+            cold = load_and_run(path)
+            warm = [cold] if quick else [load_and_run(path) for _ in range(3)]
+            res = sorted(warm, key=lambda r: r.realtime_factor)[len(warm) // 2]
             alone = plant_alone(Path(path), 10.0 if quick else res.sim_time_s)
             out[name] = {"runtime_plus_plant": {"sim_s": res.sim_time_s,
                                                 "wall_s": res.wall_time_s,
                                                 "realtime_factor": res.realtime_factor,
+                                                "cold_realtime_factor": cold.realtime_factor,
                                                 "success": res.success},
                          "plant_alone": alone, "robots": len(res.robots)}
             if quick:

@@ -254,6 +254,11 @@ class DrivetrainConfig(Section):
     shell_speed_ratio: float = Field(
         1.0, gt=0, description="Ball (shell) speed over wheel surface speed (≈ 1), ratio."
     )
+    keepalive_s: float = Field(
+        0.05, ge=0, lt=0.2,
+        description="An unchanged wheel command is re-sent only this often (it must beat "
+        "the plant's 200 ms watchdog); a changed one goes out at once; 0: every tick, s.",
+    )
 
 
 class SafetyConfig(Section):

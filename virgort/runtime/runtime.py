@@ -114,6 +114,7 @@ class Runtime:
         self._hold_until_seq = 0
         self._held: av.WheelTarget | None = None
         self._last_drive_t: float | None = None
+        self._sent_t = -math.inf
         self._flagged = False
         # Observability.
         self.events: deque[dict[str, Any]] = deque(maxlen=512)
@@ -486,25 +487,32 @@ class Runtime:
         speed = 0.5 * abs(self._cmd_left + self._cmd_right)
         return av.protective_decel(speed, self.p)
 
-    def _drive(self, now: float, target: av.WheelTarget) -> None:
+    def _drive(self, now: float, target: av.WheelTarget, *, force: bool = False) -> None:
         dt = 0.0 if self._last_drive_t is None else max(0.0, now - self._last_drive_t)
         self._last_drive_t = now
         up = self.cfg.drivetrain.accel_mps2
         down = target.max_decel
         if dt == 0.0:
             dt = 1.0 / self.cfg.rates.drivetrain_hz
-        self._cmd_left = slew(self._cmd_left, target.left, up, down, dt)
-        self._cmd_right = slew(self._cmd_right, target.right, up, down, dt)
+        left = slew(self._cmd_left, target.left, up, down, dt)
+        right = slew(self._cmd_right, target.right, up, down, dt)
+        # Cruising straight, the command does not change for seconds: re-sending it at
+        # 100 Hz only costs CPU and bandwidth. Send changes at once, repeats as a keepalive.
+        same = left == self._cmd_left and right == self._cmd_right
+        if same and not force and now - self._sent_t < self.cfg.drivetrain.keepalive_s:
+            return
+        self._cmd_left, self._cmd_right = left, right
         self._cmd_seq += 1
+        self._sent_t = now
         self.plant.command_wheels(
-            WheelCommand(now, self._cmd_seq, self._cmd_left, self._cmd_right, target.reason)
+            WheelCommand(now, self._cmd_seq, left, right, target.reason)
         )
 
     def _preempt(self, target: av.WheelTarget) -> None:
         """Command the plant at once, bypassing the controller; hold until it catches up."""
         self._hold_until_seq = self.wheels.statistics().sent
         self._held = target
-        self._drive(self.clock.now(), target)
+        self._drive(self.clock.now(), target, force=True)
 
     # ------------------------------------------------------------------ safety
 

@@ -106,6 +106,10 @@ def open_session(zc: ZenohConfig) -> zenoh.Session:
     find each other with every packet on loopback and no multicast."""
     auto = not zc.listen and not zc.connect and not zc.config_file
     if not auto:
+        if zc.mode == "peer" and zc.connect and not zc.listen and not zc.config_file:
+            # A peer that only connects cannot be reached by the other peers gossip
+            # tells it about (Zenoh links peers directly): give it a loopback port.
+            return _open(build_zenoh_config(zc, listen=["tcp/127.0.0.1:0"]))
         return _open(build_zenoh_config(zc))
     hub = zc.discovery_endpoint
     if zc.mode == "client":
