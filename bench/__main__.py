@@ -79,6 +79,12 @@ def table(res: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
                      _f(bg["dev_p99_ms"]), _ratio(g["dev_p99_ms"], bg["dev_p99_ms"]), ""))
         rows.append(("runtime CPU, % of one core", _f(100 * lt["cpu_share"]["runtime"], 1),
                      f"{_f(100 * lt['cpu_share']['sim'], 1)} (sim process)", "", "≤ 5 %"))
+        floor = lt.get("bare_cpu_share")
+        if floor:
+            rows.append(("runtime CPU vs the same wake-ups doing nothing, % of one core",
+                         _f(100 * lt["cpu_share"]["runtime"], 1),
+                         f"{_f(100 * floor, 1)} (bare loops + mag subscriber)",
+                         _ratio(lt["cpu_share"]["runtime"], floor), ""))
     sl = res.get("stop_latency")
     if sl:
         d, r = sl["detections"], sl["zenoh_round_trip"]

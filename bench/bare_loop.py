@@ -118,7 +118,18 @@ async def main(args: argparse.Namespace) -> dict:
     until = time.monotonic() + args.duration
     lates: dict[str, list[float]] = {k: [] for k in hz}
     wakes: dict[str, list[float]] = {k: [] for k in hz}
+    cpu: dict[str, float] = {}
+
+    async def cpu_window() -> None:
+        # The CPU floor of the same wake-ups with no control work, measured after a
+        # 1 s settle (imports and the session's start are not part of it).
+        await asyncio.sleep(1.0)
+        cpu["t0"], cpu["c0"] = time.monotonic(), time.process_time()
+        await asyncio.sleep(max(0.0, until - time.monotonic() - 0.05))
+        cpu["share"] = (time.process_time() - cpu["c0"]) / (time.monotonic() - cpu["t0"])
+
     async with asyncio.TaskGroup() as tg:
+        tg.create_task(cpu_window())
         tasks = {k: tg.create_task(periodic(1.0 / f, until, lates[k], wakes[k]))
                  for k, f in hz.items()}
         mag: list[float] = []
@@ -131,6 +142,7 @@ async def main(args: argparse.Namespace) -> dict:
     if args.connect:
         out["sensing_events"] = summarize(mag, 1.0 / rates.sensing_hz, 0)
     out["loop"] = type(asyncio.get_running_loop()).__module__
+    out["cpu_share"] = cpu.get("share")
     return out
 
 

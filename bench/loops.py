@@ -150,6 +150,7 @@ def loop_timing(quick: bool) -> dict[str, Any]:
         "window_s": res["window_s"], "moving": res["moving"], "tasks": rows,
         "bare_loop_type": bare["loop"],
         "cpu_share": {"runtime": res["cpu_share"]["run-r1"], "sim": res["cpu_share"]["sim"]},
+        "bare_cpu_share": bare.get("cpu_share"),
         "mag_channel": res["mag_channel"]["r1"],
     }
 
