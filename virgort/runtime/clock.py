@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import asyncio
 import selectors
-import sys
 import time
 from collections.abc import Coroutine
 from typing import Any, Protocol, TypeVar
@@ -133,15 +132,8 @@ def run_virtual(main: Coroutine[Any, Any, T], *, start: float = 0.0) -> T:
         return runner.run(main)
 
 
-# How long a thread may hold the GIL before another may take it. CPython's 5 ms lets a
-# busy loop thread hold up a Zenoh or serial callback thread by up to 5 ms; the
-# daemons hand data between threads every few ms, so they switch more often.
-GIL_SWITCH_INTERVAL_S = 0.0005
-
-
 def run_real(main: Coroutine[Any, Any, T], *, use_uvloop: bool = True) -> T:
     """Run `main` on the real clock, with uvloop when it is installed and wanted."""
-    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     factory = None
     if use_uvloop:
         try:
