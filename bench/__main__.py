@@ -137,17 +137,27 @@ def table(res: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
                          f"{_f(v['struct_pack_us'])} / {_f(v['struct_unpack_us'])} (struct)",
                          f"{_ratio(v['encode_us'], v['struct_pack_us']):s} / "
                          f"{_ratio(v['decode_us'], v['struct_unpack_us'])}", ""))
-    fl = res.get("fleet")
-    if fl:
-        for r in fl["runs"]:
-            if "error" in r:
-                rows.append((f"fleet N={r['n']}", "failed", r["error"][:60], "", ""))
-                continue
-            rows.append((f"fleet N={r['n']}: worst drivetrain grid p99, ms",
-                         _f(r["drivetrain_p99_ms_worst"]),
-                         f"{_f(fl['one_robot_p99_ms'])} (N=1)",
-                         _ratio(r["drivetrain_p99_ms_worst"], fl["one_robot_p99_ms"]), "≤ 2×"))
-        rows.append(("fleet: largest N within 2×", str(fl["largest_n"]), "", "", "≥ 20"))
+    fleet_res = res.get("fleet")
+    if fleet_res:
+        variants = (fleet_res.items() if "runs" not in fleet_res
+                    else [("process_per_robot", fleet_res)])
+        for label, fl in variants:
+            how = "one process" if label == "one_process" else "a process per robot"
+            for r in fl["runs"]:
+                if "error" in r:
+                    rows.append((f"fleet ({how}) N={r['n']}", "failed", r["error"][:60],
+                                 "", ""))
+                    continue
+                cpu = r.get("cpu_share_total")
+                rows.append((f"fleet ({how}) N={r['n']}: worst drivetrain grid p99, ms"
+                             + (f" (all processes: {100 * cpu:.0f} % of a core)" if cpu
+                                else ""),
+                             _f(r["drivetrain_p99_ms_worst"]),
+                             f"{_f(fl['one_robot_p99_ms'])} (N=1)",
+                             _ratio(r["drivetrain_p99_ms_worst"], fl["one_robot_p99_ms"]),
+                             "≤ 2×"))
+            rows.append((f"fleet ({how}): largest N within 2×", str(fl["largest_n"]), "", "",
+                         "≥ 20"))
     se = res.get("serial")
     if se:
         for name, v in se.items():

@@ -83,16 +83,22 @@ def _wait_moving(session: Any, rids: list[str], timeout: float) -> None:
         raise BenchError(f"robots not tracking after {timeout:.0f} s: {sorted(pending)}")
 
 
-def run_fleet(n: int, window_s: float, *, bare: bool = False) -> dict[str, Any]:
-    """N runtimes + one sim with N robots; every robot sent far away; measure a window."""
+def run_fleet(n: int, window_s: float, *, bare: bool = False,
+              one_process: bool = False) -> dict[str, Any]:
+    """N runtimes + one sim with N robots; every robot sent far away; measure a window.
+    With `one_process`, the N runtimes share one `virgort run` process."""
     rids = [f"r{i + 1}" for i in range(n)]
     period = 1.0 / VirgoConfig().rates.drivetrain_hz
     with Fleet() as fleet:
         sim = fleet.sim(rids)
         sim.wait_for("serving", 30)
-        runs = [fleet.runtime(r) for r in rids]
-        for c in runs:
-            c.wait_for("up", 30 + 2 * n)
+        runs = [fleet.runtimes(rids)] if one_process else [fleet.runtime(r) for r in rids]
+        if one_process:
+            for r in rids:
+                runs[0].wait_for(f"robot {r} up", 30 + 2 * n)
+        else:
+            for c in runs:
+                c.wait_for("up", 30 + 2 * n)
         session = _session(fleet.hub)
         stream = None
         try:
@@ -156,7 +162,13 @@ def loop_timing(quick: bool) -> dict[str, Any]:
 
 
 def fleet(quick: bool, one: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Section 7: the largest N whose windowed p99 stays within 2× of one robot's."""
+    """Section 7: the largest N whose windowed p99 stays within 2× of one robot's, with a
+    process per runtime and with all runtimes in one process."""
+    return {"process_per_robot": _fleet(quick, one_process=False),
+            "one_process": _fleet(quick, one_process=True)}
+
+
+def _fleet(quick: bool, *, one_process: bool) -> dict[str, Any]:
     ns = [1, 2, 3] if quick else [1, 2, 5, 10, 20, 30]
     window = 3.0 if quick else 10.0
     runs = []
@@ -164,7 +176,7 @@ def fleet(quick: bool, one: dict[str, Any] | None = None) -> dict[str, Any]:
     largest = 0
     for n in ns:
         try:
-            r = run_fleet(n, window)
+            r = run_fleet(n, window, one_process=one_process)
         except BenchError as exc:
             runs.append({"n": n, "error": str(exc)})
             break

@@ -101,6 +101,14 @@ class Fleet:
             sys.executable, "-m", "virgort", "run", "--robot", robot,
             "--listen", "tcp/127.0.0.1:0", "--connect", self.hub, *NO_SCOUT, *extra])
 
+    def runtimes(self, robots: list[str], *extra: str) -> Child:
+        """Several robots' runtimes in one `virgort run` process."""
+        argv = [sys.executable, "-m", "virgort", "run"]
+        for r in robots:
+            argv += ["--robot", r]
+        return self.start("run-all", [*argv, "--listen", "tcp/127.0.0.1:0",
+                                      "--connect", self.hub, *NO_SCOUT, *extra])
+
     def close(self) -> None:
         for c in reversed(self.children):
             c.close()

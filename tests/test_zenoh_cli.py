@@ -295,3 +295,24 @@ def test_sim_serves_several_robots_and_exits_on_sigint():
         proc.send_signal(signal.SIGINT)
         rc = proc.wait(5)
     assert rc == 0
+
+
+def test_one_run_process_serves_several_robots(procs) -> None:
+    """`virgort run --robot r1 --robot r2` runs both runtimes in one process: each answers
+    its own commands and reaches its own target; SIGTERM stops both and exits 0."""
+    p = procs(robot="r1", sim_args=["--robot", "r2"], run_args=["--robot", "r2"])
+    assert p.cmd("goto", "0.12", "0.0").returncode == 0
+    other = subprocess.run(
+        [sys.executable, "-m", "virgort", "cmd", "--robot", "r2", "goto", "0.1", "0.05",
+         *p.common], cwd=ROOT, capture_output=True, text=True, timeout=30)
+    assert other.returncode == 0, other.stderr
+    assert p.cmd("wait-idle", "--timeout", "40", timeout=60).returncode == 0
+    done = subprocess.run(
+        [sys.executable, "-m", "virgort", "cmd", "--robot", "r2", "wait-idle", "--timeout",
+         "40", "--json", *p.common], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and json.loads(done.stdout)["state"] == "reached"
+    run = p.procs["run"]
+    run.send_signal(signal.SIGTERM)
+    assert run.wait(timeout=5) == 0
+    err = run.stderr.read() if run.stderr else ""
+    assert "robot r1 up" in err and "robot r2 up" in err

@@ -41,8 +41,11 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
 
     p = sub.add_parser("run", parents=parents, help="the runtime daemon for one robot",
                        description="Run the four control tasks against the robot's plant "
-                       "over Zenoh and answer remote commands under virgo/<robot>/cmd/*.")
-    p.add_argument("--robot", metavar="ID", help="robot id (default: config robot_id)")
+                       "over Zenoh and answer remote commands under virgo/<robot>/cmd/*. "
+                       "Repeat --robot to run several robots' runtimes in one process "
+                       "(one event loop, one Zenoh session: far less CPU per robot).")
+    p.add_argument("--robot", metavar="ID", action="append",
+                   help="robot id (default: config robot_id); repeatable")
     p.add_argument("--scenario", metavar="FILE",
                    help="apply this scenario's config (speeds, [set]) to the runtime")
     add_session_args(p)
@@ -189,28 +192,32 @@ async def _sim_main(cfg: VirgoConfig, zc: Any, world: Any, robots: list[str],
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    cfg = _robot_cfg(args, args.robot)
-    if args.scenario:
-        from virgort.sim.scenario import load_scenario
+    robots = args.robot or [None]
+    if len(set(robots)) != len(robots):
+        raise CommandError("bad_request", f"--robot given twice: {robots}", field="robot")
+    cfgs = []
+    for robot in robots:
+        cfg = _robot_cfg(args, robot)
+        if args.scenario:
+            from virgort.sim.scenario import load_scenario
 
-        cfg = load_scenario(args.scenario, cfg).config(cfg)
-    zc = zenoh_config_from_args(cfg.zenoh, args)
-    return int(_run_loop(_run_main(cfg, zc)) or 0)
+            cfg = load_scenario(args.scenario, cfg).config(cfg)
+        cfgs.append(cfg)
+    zc = zenoh_config_from_args(cfgs[0].zenoh, args)
+    return int(_run_loop(_run_main(cfgs, zc)) or 0)
 
 
-async def _run_main(cfg: VirgoConfig, zc: Any) -> int:
+async def _serve_robot(session: Any, cfg: VirgoConfig, loop: asyncio.AbstractEventLoop,
+                       runtimes: list[Any]) -> None:
+    """One robot's runtime with its plant link, status publisher and command server."""
     from virgort.runtime.clock import MonotonicClock
     from virgort.runtime.runtime import Runtime
     from virgort.transport.commands import CommandServer, RuntimePublisher
     from virgort.transport.zenoh_plant import ZenohPlant
 
-    loop = asyncio.get_running_loop()
     rid = cfg.robot_id
-    session = open_session(zc)
     plant = server = pub = None
     try:
-        runtime_box: list[Any] = []
-
         def on_link(alive: bool) -> None:
             if pub is not None:
                 pub.publish_event({"type": "plant_link", "alive": alive,
@@ -219,19 +226,14 @@ async def _run_main(cfg: VirgoConfig, zc: Any) -> int:
 
         plant = ZenohPlant(session, rid, on_link_change=on_link)
         runtime = Runtime(cfg, plant, MonotonicClock())
-        runtime_box.append(runtime)
+        runtimes.append(runtime)
         pub = RuntimePublisher(session, rid, runtime, loop)
         runtime.add_event_listener(pub.publish_event)
         server = CommandServer(session, rid, runtime, cfg.commands, loop)
-
-        def on_signal() -> None:
-            log.warning("run: stop signal; stopping the wheels and exiting")
-            runtime.shutdown()
-
-        _install_stop(loop, on_signal)
         sys.stderr.write(f"virgort run: robot {rid} up\n")
         sys.stderr.flush()
-        status_task = asyncio.create_task(pub.run(cfg.commands.status_hz), name="status")
+        status_task = asyncio.create_task(pub.run(cfg.commands.status_hz),
+                                          name=f"status:{rid}")
         try:
             await runtime.run()
         finally:
@@ -239,11 +241,29 @@ async def _run_main(cfg: VirgoConfig, zc: Any) -> int:
             with contextlib.suppress(asyncio.CancelledError):
                 await status_task
             pub.publish_status()  # the last word: wheels at zero, running false
-        return EXIT_OK
     finally:
         for e in (server, pub, plant):
             if e is not None:
                 e.close()
+
+
+async def _run_main(cfgs: list[VirgoConfig], zc: Any) -> int:
+    loop = asyncio.get_running_loop()
+    session = open_session(zc)
+    runtimes: list[Any] = []
+    try:
+        def on_signal() -> None:
+            log.warning("run: stop signal; stopping the wheels and exiting")
+            for rt in runtimes:
+                rt.shutdown()
+
+        _install_stop(loop, on_signal)
+        async with asyncio.TaskGroup() as tg:
+            for cfg in cfgs:
+                tg.create_task(_serve_robot(session, cfg, loop, runtimes),
+                               name=f"robot:{cfg.robot_id}")
+        return EXIT_OK
+    finally:
         session.close()
 
 

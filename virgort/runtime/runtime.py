@@ -301,7 +301,9 @@ class Runtime:
         """Run `body` on absolute deadlines; a late cycle skips missed ones, never bursts."""
         stats = self.stats[name]
         period = stats.period
-        next_t = self.clock.now()
+        # Deadlines on the clock's own grid (multiples of the period), so the tasks of
+        # several robots in one process wake in the same loop iteration, not one by one.
+        next_t = math.floor(self.clock.now() / period) * period
         while True:
             next_t += period
             await self.clock.sleep_until(next_t)
