@@ -118,8 +118,10 @@ class Runtime:
         self._flagged = False
         # Observability.
         self.events: deque[dict[str, Any]] = deque(maxlen=512)
-        self.avoidance_events: list[dict[str, Any]] = []
-        self.detections: list[dict[str, Any]] = []
+        # Bounded: a daemon runs for days (a scenario's handful all fit).
+        self.avoidance_events: deque[dict[str, Any]] = deque(maxlen=1000)
+        self.detections: deque[dict[str, Any]] = deque(maxlen=1000)
+        self._avoidance_total = 0
         self._listeners: list[Callable[[dict[str, Any]], None]] = []
         self._shutdown = asyncio.Event()
         self.running = False
@@ -269,7 +271,7 @@ class Runtime:
             },
             "wheels": {"left_mps": self._cmd_left, "right_mps": self._cmd_right},
             "obstacle_flag": self._flagged,
-            "avoidance_events": len(self.avoidance_events),
+            "avoidance_events": self._avoidance_total,
             "link_ok": self.plant.link_ok(),
             "plant": None if plant is None else {
                 "tumbled": plant.value.tumbled, "contact": plant.value.contact,
@@ -370,6 +372,7 @@ class Runtime:
                 "intermediate": None,
             }
             self.avoidance_events.append(record)
+            self._avoidance_total += 1
 
     def _record_transition(self, ev: av.Transition) -> None:
         if ev.to_mode is av.Mode.TURNING and ev.intermediate and self.avoidance_events:
@@ -547,7 +550,3 @@ class Runtime:
 
     def _moving(self) -> bool:
         return abs(self._cmd_left) + abs(self._cmd_right) > 0.0
-
-
-def detour_points(rt: Runtime) -> list[tuple[float, float]]:
-    return [tuple(e["intermediate"]) for e in rt.avoidance_events if e.get("intermediate")]
