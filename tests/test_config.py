@@ -67,6 +67,11 @@ def test_parse_override_values(text: str, value: object) -> None:
         ("detector.no_such_key=1", "detector.no_such_key"),
         ("rates.sensing_hz=fast", "rates.sensing_hz"),
         ("detector.release_ut=99", "detector"),
+        ("safety.sensor_max_age_s=inf", "safety.sensor_max_age_s"),
+        ("safety.pose_max_age_s=5", "safety.pose_max_age_s"),
+        ("controller.cruise_speed_mps=inf", "controller.cruise_speed_mps"),
+        ("sim.watchdog_s=nan", "sim.watchdog_s"),
+        ("magnets.sensor_offset_m=[nan, 0.0, 0.0]", "magnets.sensor_offset_m"),
     ],
 )
 def test_bad_override_names_field(override: str, field: str) -> None:
@@ -114,3 +119,15 @@ def test_config_cli_show_and_check(tmp_path) -> None:
     ok = subprocess.run([*run, "check", str(ROOT / "config" / "virgo.toml")],
                         capture_output=True, text=True)
     assert ok.returncode == 0
+
+
+@pytest.mark.parametrize(
+    ("override", "words"),
+    [("controller.cruise_speed_mps=0.5", "above the motors"),
+     ("avoidance.brake_decel_mps2=3.0", "must not exceed drivetrain.max_decel_mps2")],
+)
+def test_inconsistent_combinations_are_rejected(override: str, words: str) -> None:
+    """Settings no single section can judge (cruise faster than the motors, braking
+    harder than an abrupt stop) are rejected with a message naming the keys."""
+    with pytest.raises(ConfigError, match=words):
+        load_config(None, [override])

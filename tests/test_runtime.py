@@ -242,3 +242,140 @@ def test_shutdown_from_speed_brakes_instead_of_tumbling() -> None:
     assert v_before > 0.055
     assert not robot.tumbled and abs(robot.v) < 1e-6
     assert plant.commands[-1].is_stop and took < 2.0
+
+
+# --------------------------------------------------------------------------- edge cases
+# Each reproduces a failure found in review (an ordinary command or setting that used to
+# end in a contact, a tumble or a half-applied change).
+
+
+async def _drive_until(rt: Runtime, clock: LoopClock, t_end: float, on_tick=None) -> None:
+    task = asyncio.create_task(rt.run())
+    while clock.now() < t_end:
+        await clock.sleep(0.01)
+        if on_tick is not None:
+            on_tick(clock.now())
+        if rt.mission_state != "active" and clock.now() > 1.0:
+            break
+    rt.shutdown()
+    await task
+
+
+def _box_run(cfg: VirgoConfig, on_tick_factory):
+    async def main():
+        clock, world, plant, rt = _setup(cfg, obstacles=[Box(0.4, -0.05, 0.08)])
+        rt.goto(0.8, 0.0)
+        await _drive_until(rt, clock, 80.0, on_tick_factory(rt))
+        return world.robots["r1"], rt
+
+    return run_virtual(main())
+
+
+@pytest.mark.parametrize("estop_at", [10.66, 10.70, 10.72])
+def test_obstacle_seen_during_estop_is_avoided_after_reset(estop_at: float) -> None:
+    """An obstacle flagged while the robot is e-stopped is not forgotten: after reset the
+    stop-turn-go runs and the robot still reaches the target without contact."""
+    cfg = load_config()
+
+    def factory(rt):
+        state = {"estopped": False, "reset": False}
+
+        def tick(t):
+            if not state["estopped"] and t >= estop_at:
+                rt.estop()
+                state["estopped"] = True
+            elif state["estopped"] and not state["reset"] and t >= estop_at + 3.0:
+                rt.reset()
+                state["reset"] = True
+        return tick
+
+    robot, rt = _box_run(cfg, factory)
+    assert rt.mission_state == "reached" and robot.contacts == 0
+    assert rt.avoidance_events, "the obstacle was never avoided"
+
+
+@pytest.mark.parametrize("mode", ["stopped", "turning", "detour"])
+def test_goto_during_the_protocol_does_not_cancel_it(mode: str) -> None:
+    """A goto arriving mid stop-turn-go lets the protocol finish: no contact."""
+    cfg = load_config()
+
+    def factory(rt):
+        sent = {"done": False}
+
+        def tick(t):
+            if not sent["done"] and rt.avoid.peek().value.mode.value == mode:
+                rt.goto(0.8, 0.0)
+                sent["done"] = True
+        return tick
+
+    robot, rt = _box_run(cfg, factory)
+    assert robot.contacts == 0 and rt.mission_state == "reached"
+
+
+def test_cancelled_at_speed_brakes_instead_of_tumbling() -> None:
+    """Cancelling the runtime mid-motion above the stability speed ramps the wheels
+    down (no tumble); the last command is still zero."""
+    cfg = load_config(None, ["controller.cruise_speed_mps=0.06"])
+
+    async def main():
+        clock, world, plant, rt = _setup(cfg)
+        sim = asyncio.create_task(run_world(world, clock))  # the plant outlives the runtime
+        plant.inner.steps_world = False
+        rt.goto(3.0, 0.0)
+        task = asyncio.create_task(rt.run())
+        await clock.sleep(4.0)
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await task
+        await clock.sleep(1.0)
+        sim.cancel()
+        return world.robots["r1"], plant
+
+    robot, plant = run_virtual(main())
+    assert not robot.tumbled and abs(robot.v) < 1e-6
+    assert plant.commands[-1].is_stop
+
+
+def test_bad_runtime_param_changes_nothing() -> None:
+    """A run-time change the protocol rejects (brake faster than an abrupt stop) or an
+    infinite value raises ConfigError and leaves config and control as they were."""
+    cfg = load_config()
+
+    async def main():
+        _clock, _world, _plant, rt = _setup(cfg)
+        before = (rt.cfg, rt.p)
+        for bad in ({"avoidance.brake_decel_mps2": 5.0},
+                    {"controller.cruise_speed_mps": float("inf")},
+                    {"controller.waypoint_zone_m": float("nan")}):
+            with pytest.raises(ConfigError):
+                rt.set_params(bad)
+            assert (rt.cfg, rt.p) == before
+        rt.set_params({"controller.cruise_speed_mps": 0.02})  # still works afterwards
+        assert rt.p.pursuit.cruise_speed == 0.02
+
+    run_virtual(main())
+
+
+def test_detour_timeout_counts_driving_not_holding() -> None:
+    """A long pause during the detour does not use up the detour's timeout: after resume
+    the robot still goes to its intermediate waypoint."""
+    cfg = load_config()
+
+    def factory(rt):
+        st = {"paused_at": None, "resumed": False}
+
+        def tick(t):
+            mode = rt.avoid.peek().value.mode.value
+            if st["paused_at"] is None and mode == "detour":
+                rt.stop()
+                st["paused_at"] = t
+            elif st["paused_at"] is not None and not st["resumed"] and \
+                    t - st["paused_at"] > cfg.avoidance.detour_timeout_s + 2:
+                rt.resume()
+                st["resumed"] = True
+        return tick
+
+    robot, rt = _box_run(cfg, factory)
+    reasons = [e.get("reason") for e in rt.events if e["type"] == "transition"]
+    assert "detour timeout" not in reasons and "intermediate reached" in reasons
+    assert robot.contacts == 0

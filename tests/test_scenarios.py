@@ -74,6 +74,12 @@ def test_no_obstacle_scenario_raises_no_detection() -> None:
         ("[[waypoints]]\nx_m = 1.0\ny_m = 0\n[set]\n'detector.threshold_ut' = 'high'\n",
          "detector.threshold_ut"),
         ("[[waypoints]\n", "TOML"),
+        ("[[waypoints]]\nx_m = nan\ny_m = 0\n", "waypoints.0.x_m"),
+        ("[robot]\nheading_deg = nan\n[[waypoints]]\nx_m = 1.0\ny_m = 0\n",
+         "robot.heading_deg"),
+        ("[[waypoints]]\nx_m = 1.0\ny_m = 0\n[[obstacles]]\nkind = 'box'\nx_m = nan\n"
+         "y_m = 0\n", "obstacles.0.x_m"),
+        ("[robot]\nx_m = inf\n[[waypoints]]\nx_m = 1.0\ny_m = 0\n", "robot.x_m"),
     ],
 )
 def test_bad_scenario_file_exit_2_names_field(tmp_path, text: str, field: str) -> None:
@@ -105,3 +111,12 @@ def test_batch_small_run_reports_rates() -> None:
         assert 0.0 <= rep[key] <= 1.0
     assert rep["tumble_rate"] == 0.0
     assert res.returncode == (0 if rep["success_rate"] == 1.0 else 1)
+
+
+def test_batch_on_a_path_of_no_length_is_a_clear_error(tmp_path) -> None:
+    """`virgort batch` on a scenario whose only waypoint is the start cannot place
+    obstacles on the path: exit 2 with a message naming the waypoints."""
+    f = tmp_path / "same.toml"
+    f.write_text("[[waypoints]]\nx_m = 0.0\ny_m = 0.0\n")
+    res = virgort("batch", str(f), "--runs", "2", "--jobs", "1")
+    assert res.returncode == 2 and "waypoints" in res.stderr and "Traceback" not in res.stderr

@@ -24,7 +24,11 @@ from virgort.errors import ConfigError
 class Section(BaseModel):
     """Base of every config section: unknown keys are errors, values are immutable."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    # NaN and infinities are never a setting: `gt=0` alone lets `inf` through, and an
+    # infinite max age or speed would silently switch a safety off.
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False
+    )
 
 
 class RobotConfig(Section):
@@ -266,10 +270,12 @@ class SafetyConfig(Section):
 
     # 0.25 s: 20 magnetometer periods, 7.5 mm of travel at cruise speed; tighter ages
     # tripped on scheduling stalls of ~100 ms seen on a loaded 2-core machine.
-    sensor_max_age_s: float = Field(0.25, gt=0, description="Magnetometer sample, s.")
-    pose_max_age_s: float = Field(0.25, gt=0, description="Pose, s.")
-    wheels_max_age_s: float = Field(0.25, gt=0, description="Controller's wheel target, s.")
-    target_max_age_s: float = Field(1.0, gt=0, description="Commander's target, s.")
+    sensor_max_age_s: float = Field(0.25, gt=0, le=2.0, description="Magnetometer sample, s.")
+    pose_max_age_s: float = Field(0.25, gt=0, le=2.0, description="Pose, s.")
+    wheels_max_age_s: float = Field(
+        0.25, gt=0, le=2.0, description="Controller's wheel target, s."
+    )
+    target_max_age_s: float = Field(1.0, gt=0, le=10.0, description="Commander's target, s.")
     startup_grace_s: float = Field(
         2.0, ge=0, description="Time allowed for first inputs after start, s."
     )
@@ -301,7 +307,8 @@ class SimConfig(Section):
         0.5, gt=0, description="Deceleration above the stability speed that tumbles it, m/s²."
     )
     watchdog_s: float = Field(
-        0.2, gt=0, description="Stop the wheels when no drive command came for this long, s."
+        0.2, gt=0, le=2.0,
+        description="Stop the wheels when no drive command came for this long, s.",
     )
     watchdog_decel_mps2: float = Field(
         0.3, gt=0,
@@ -383,7 +390,8 @@ class SerialConfig(Section):
     heartbeat_hz: float = Field(20.0, gt=0, description="Bridge heartbeat rate, Hz.")
     reconnect_s: float = Field(0.5, gt=0, description="Wait between reconnect attempts, s.")
     command_timeout_s: float = Field(
-        0.2, gt=0, description="Bridge sends zero wheels when Zenoh sent no command for, s."
+        0.2, gt=0, le=2.0,
+        description="Bridge sends zero wheels when Zenoh sent no command for, s.",
     )
     odom_hz: float = Field(50.0, gt=0, le=1000, description="Firmware odometry frame rate, Hz.")
     status_hz: float = Field(10.0, gt=0, le=1000, description="Firmware status frame rate, Hz.")
@@ -408,6 +416,21 @@ class VirgoConfig(Section):
     zenoh: ZenohConfig = ZenohConfig()
     commands: CommandsConfig = CommandsConfig()
     serial: SerialConfig = SerialConfig()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> VirgoConfig:
+        # Combinations no single section can check (each message names the key to fix).
+        vmax = self.robot.max_wheel_speed_mps
+        if self.controller.cruise_speed_mps > vmax:
+            raise ValueError(
+                f"controller.cruise_speed_mps {self.controller.cruise_speed_mps} is above the "
+                f"motors' {vmax:.4f} m/s (robot.motor_max_rpm, robot.wheel_diameter_m)"
+            )
+        if self.avoidance.brake_decel_mps2 > self.drivetrain.max_decel_mps2:
+            raise ValueError(
+                "avoidance.brake_decel_mps2 must not exceed drivetrain.max_decel_mps2"
+            )
+        return self
 
 
 # ---------------------------------------------------------------------------

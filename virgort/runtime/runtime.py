@@ -21,7 +21,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from virgort.config import VirgoConfig, with_overrides
@@ -66,6 +66,18 @@ class Goal:
 class MissionCommand:
     verb: str  # goto | waypoints | stop | resume | reset
     points: tuple[tuple[float, float], ...] = ()
+
+
+# Modes in which the stop-turn-go protocol is under way.
+_BUSY = frozenset({av.Mode.BRAKING, av.Mode.STOPPING, av.Mode.STOPPED, av.Mode.TURNING})
+_PROTOCOL = _BUSY | {av.Mode.DETOUR}
+
+
+def _bounded(speed: float, limit: float) -> float:
+    """A wheel speed the motors can take: never NaN or infinite, never past the limit."""
+    if not math.isfinite(speed):
+        return 0.0
+    return max(-limit, min(limit, speed))
 
 
 class _Shutdown(Exception):
@@ -116,6 +128,8 @@ class Runtime:
         self._last_drive_t: float | None = None
         self._sent_t = -math.inf
         self._flagged = False
+        self._pending = False
+        self._hold_since: float | None = None
         # Observability.
         self.events: deque[dict[str, Any]] = deque(maxlen=512)
         # Bounded: a daemon runs for days (a scenario's handful all fit).
@@ -148,7 +162,12 @@ class Runtime:
             pass
         finally:
             self.running = False
-            self._stop_wheels_now("shutdown")
+            try:
+                # An error or a cancellation ended the tasks mid-motion: brake here
+                # (the tasks are gone) rather than stop abruptly and tumble the ball.
+                await self._brake_out()
+            finally:
+                self._stop_wheels_now("shutdown")
 
     def shutdown(self) -> None:
         self._shutdown.set()
@@ -157,13 +176,29 @@ class Runtime:
         await self._shutdown.wait()
         # Brake to a standstill first (a ball that is stopped abruptly from above its
         # stability speed tumbles), then end the tasks; bounded so exit stays prompt.
-        deadline = self.clock.now() + self.SHUTDOWN_BRAKE_S
+        deadline = self.clock.now() + self._brake_time()
         while self._moving() and self.clock.now() < deadline:
             await self.clock.sleep(1.0 / self.cfg.rates.drivetrain_hz)
         raise _Shutdown
 
-    # Longest controlled braking before exit: 0.062 m/s at 0.15 m/s² takes 0.42 s.
-    SHUTDOWN_BRAKE_S = 1.0
+    def _brake_time(self) -> float:
+        """How long a controlled stop from the commanded speed takes, plus a margin."""
+        speed = 0.5 * abs(self._cmd_left + self._cmd_right)
+        return min(10.0, speed / self.p.brake_decel + 0.2)
+
+    async def _brake_out(self) -> None:
+        """Ramp the wheels down at the safe deceleration while above the stability
+        speed; below it the final zero may be abrupt."""
+        if not self._moving():
+            return
+        step = 1.0 / self.cfg.rates.drivetrain_hz
+        deadline = self.clock.now() + self._brake_time()
+        while self.clock.now() < deadline:
+            if 0.5 * abs(self._cmd_left + self._cmd_right) <= self.p.stability_speed:
+                return
+            self._drive(self.clock.now(),
+                        av.WheelTarget(0.0, 0.0, self.p.brake_decel, "shutdown"), force=True)
+            await self.clock.sleep(step)
 
     def _stop_wheels_now(self, reason: str) -> None:
         self._cmd_left = self._cmd_right = 0.0
@@ -198,8 +233,8 @@ class Runtime:
         self._emit({"type": "estop"})
 
     def reset(self) -> None:
+        """Clear the e-stop latch (and a safe stop); a pause set by `stop` stays."""
         self._estop = False
-        self._paused = False
         self.safe_stop = None
         self._emit({"type": "reset"})
 
@@ -222,8 +257,8 @@ class Runtime:
             section, name = key.split(".")
             nested.setdefault(section, {})[name] = value
         cfg = with_overrides(self.cfg, nested)  # raises ConfigError naming the field
-        self.cfg = cfg
-        self._apply_params(cfg)
+        params = av.AvoidParams.from_config(cfg)  # may reject a combination: before any change
+        self.cfg, self.p = cfg, params
         if any(k.startswith("detector.") for k in changes):
             self.detector.retune(cfg.detector)  # keeps the learnt Earth field
         self._emit({"type": "config", "changes": changes})
@@ -338,10 +373,18 @@ class Runtime:
             rising = det.flagged and not self._flagged
             self._flagged = det.flagged
             if rising:
+                self._record_detection(now, det)
+                # An obstacle seen while the protocol is already busy with one (braking,
+                # stopping, turning) is the same one; any other stays pending until the
+                # protocol can take it (e.g. after an e-stop is reset, or a goto arrives).
+                self._pending = self.avoid.peek().value.mode not in _BUSY  # type: ignore[union-attr]
+            if not det.flagged:
+                self._pending = False
+            elif self._pending:
                 self._on_obstacle(now, det)
             stats.record_exec(time.perf_counter() - w0)
 
-    def _on_obstacle(self, now: float, det: Detection) -> None:
+    def _record_detection(self, now: float, det: Detection) -> None:
         pose_item = self.ports.pose.peek()
         self.detections.append({
             "t_s": round(now, 4), "alpha_deg": round(math.degrees(det.alpha), 2),
@@ -350,13 +393,20 @@ class Runtime:
             "x_m": None if pose_item is None else pose_item.value.x,
             "y_m": None if pose_item is None else pose_item.value.y,
         })
-        if pose_item is None or self._estop:
+
+    def _on_obstacle(self, now: float, det: Detection) -> None:
+        """Start the protocol for a flagged obstacle, if it can take one now. Also while
+        e-stopped or paused: the hold keeps the wheels still, and the protocol carries
+        on from where it is once released."""
+        pose_item = self.ports.pose.peek()
+        if pose_item is None:
             return
         state = self.avoid.peek()
         assert state is not None
         new, out, ev = av.on_detection(state.value, now, pose_item.value, det.alpha, self.p)
         if out is None:
             return
+        self._pending = False
         self.avoid.send(new)
         self._preempt(out)  # the stop goes out now, not at the controller's next tick
         if ev is not None:
@@ -395,7 +445,10 @@ class Runtime:
                 self._index = 0
                 self.mission_state = "active" if self._mission else "idle"
                 self._paused = False
-                self.avoid.send(av.AvoidState(mode=av.Mode.IDLE, since=now))
+                if self.avoid.peek().value.mode not in _PROTOCOL:  # type: ignore[union-attr]
+                    self.avoid.send(av.AvoidState(mode=av.Mode.IDLE, since=now))
+                # else: the stop-turn-go in progress finishes first (the obstacle is still
+                # there), then the robot heads for the new goal from where it is.
                 self._emit({"type": "mission", "waypoints": len(self._mission)})
         plant = self.ports.status.peek()
         if plant is not None and plant.value.tumbled and self.mission_state == "active":
@@ -447,6 +500,14 @@ class Runtime:
         pose = pose_item.value
         goal = None if goal_item is None or goal_item.value is None else goal_item.value
         hold = self._estop or self._paused or self.safe_stop is not None
+        if hold and self._hold_since is None:
+            self._hold_since = now
+        elif not hold and self._hold_since is not None:
+            # The protocol's timers (detour timeout) count driving time, not holding.
+            held = now - self._hold_since
+            self._hold_since = None
+            state = replace(state, since=state.since + held)
+            self.avoid.send(state)
         if hold or goal is None:
             if goal is None and state.mode is not av.Mode.IDLE:
                 new, _, events = av.step(state, now, pose, None, self.p)
@@ -499,8 +560,9 @@ class Runtime:
         down = target.max_decel
         if dt == 0.0:
             dt = 1.0 / self.cfg.rates.drivetrain_hz
-        left = slew(self._cmd_left, target.left, up, down, dt)
-        right = slew(self._cmd_right, target.right, up, down, dt)
+        vmax = self.cfg.robot.max_wheel_speed_mps
+        left = _bounded(slew(self._cmd_left, target.left, up, down, dt), vmax)
+        right = _bounded(slew(self._cmd_right, target.right, up, down, dt), vmax)
         # Cruising straight, the command does not change for seconds: re-sending it at
         # 100 Hz only costs CPU and bandwidth. Send changes at once, repeats as a keepalive.
         same = left == self._cmd_left and right == self._cmd_right

@@ -19,21 +19,22 @@ from virgort.sim.world import Box, Obstacle, SimWorld, Wall
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # No NaN or infinite coordinates: they would run a scenario to nonsense, not fail it.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Waypoint(_Model):
     """A point to visit, world frame, m."""
 
-    x_m: float = Field(description="x, m.")
-    y_m: float = Field(description="y, m.")
+    x_m: float = Field(ge=-1000, le=1000, description="x, m.")
+    y_m: float = Field(ge=-1000, le=1000, description="y, m.")
 
 
 class RobotStart(_Model):
     """The (single) robot's start pose and cruise speed."""
 
-    x_m: float = Field(0.0, description="Start x, m.")
-    y_m: float = Field(0.0, description="Start y, m.")
+    x_m: float = Field(0.0, ge=-1000, le=1000, description="Start x, m.")
+    y_m: float = Field(0.0, ge=-1000, le=1000, description="Start y, m.")
     heading_deg: float = Field(0.0, description="Start heading, CCW from +x, deg.")
     cruise_speed_mps: float | None = Field(
         None, gt=0, description="controller.cruise_speed_mps for this run, m/s."
@@ -51,8 +52,9 @@ class ObstacleSpec(_Model):
     """A steel box, a steel wall, or a parked robot (its magnets are a field source)."""
 
     kind: Literal["box", "wall", "robot"] = Field(description="Obstacle type.")
-    x_m: float = Field(description="Centre (box, robot) or a point on the wall, m.")
-    y_m: float = Field(description="As x_m, m.")
+    x_m: float = Field(ge=-1000, le=1000,
+                       description="Centre (box, robot) or a point on the wall, m.")
+    y_m: float = Field(ge=-1000, le=1000, description="As x_m, m.")
     size_m: float = Field(0.08, gt=0, le=2.0, description="Box side, m (box only).")
     yaw_deg: float = Field(0.0, description="Box rotation / wall direction, deg.")
     length_m: float | None = Field(
@@ -89,7 +91,9 @@ class Scenario(_Model):
         default_factory=dict, alias="set", description="Config overrides, `section.key = v`."
     )
 
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, populate_by_name=True, allow_inf_nan=False
+    )
 
     @model_validator(mode="after")
     def _robots(self) -> Scenario:
@@ -240,6 +244,10 @@ def randomize(
     """
     plan = scenario.plans()[0]
     legs = [leg for leg in _legs(plan) if math.hypot(leg[2] - leg[0], leg[3] - leg[1]) > 1e-6]
+    if not legs:
+        raise ScenarioError("the path has no length (every waypoint is the start): "
+                            "nothing to place obstacles on", source=scenario.name or "scenario",
+                            field="waypoints")
     fixed = [ob for ob in scenario.obstacles if ob.kind == "wall" and ob.length_m is None]
     movable = [ob for ob in scenario.obstacles if ob not in fixed]
     if count is not None:
