@@ -263,7 +263,7 @@ async def _drive_until(rt: Runtime, clock: LoopClock, t_end: float, on_tick=None
 
 def _box_run(cfg: VirgoConfig, on_tick_factory):
     async def main():
-        clock, world, plant, rt = _setup(cfg, obstacles=[Box(0.4, -0.05, 0.08)])
+        clock, world, _plant, rt = _setup(cfg, obstacles=[Box(0.4, -0.05, 0.08)])
         rt.goto(0.8, 0.0)
         await _drive_until(rt, clock, 80.0, on_tick_factory(rt))
         return world.robots["r1"], rt
