@@ -291,3 +291,53 @@ def test_plant_link_through_secured_router(net):
         asyncio.run(main())
     finally:
         server.close()
+
+
+@pytest.mark.slow
+def test_cli_processes_with_the_shipped_role_configs(tmp_path):
+    """The README's security walkthrough as processes: router, sim and run each on its
+    role's client file; the operator's `cmd goto` is accepted and moves the robot, the
+    viewer's gets no reply (exit 2). (Each file's own mode and settings are kept: the
+    CLI overrides only what was given on purpose, here the endpoint.)"""
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    zdir = root / "config" / "zenoh"
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    base = [sys.executable, "-m", "virgort"]
+
+    def start(*argv: str) -> subprocess.Popen:
+        return subprocess.Popen([*base, *argv], cwd=root, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+
+    def cmd(role: str, *words: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [*base, "cmd", "--robot", "r1", "--zenoh-config",
+             str(zdir / f"client-{role}.json5"), "--connect", ep,
+             "--set", "commands.reply_timeout_s=3.0", *words],
+            cwd=root, capture_output=True, text=True, timeout=30)
+
+    procs = [start("router", "--zenoh-config", str(zdir / "router.json5"), "--listen", ep)]
+    try:
+        time.sleep(1.0)
+        procs.append(start("sim", "--robot", "r1", "--zenoh-config",
+                           str(zdir / "client-plant.json5"), "--connect", ep))
+        procs.append(start("run", "--robot", "r1", "--zenoh-config",
+                           str(zdir / "client-runtime.json5"), "--connect", ep))
+        ok = None
+        for _ in range(20):  # the runtime needs a moment to come up
+            ok = cmd("operator", "goto", "0.3", "0")
+            if ok.returncode == 0:
+                break
+            time.sleep(0.5)
+        assert ok is not None and ok.returncode == 0, ok.stderr if ok else ""
+        denied = cmd("viewer", "goto", "0.3", "0")
+        assert denied.returncode == 2 and "no reply" in denied.stderr
+        status = cmd("operator", "status", "--json")
+        assert status.returncode == 0 and '"active"' in status.stdout
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            with contextlib.suppress(Exception):
+                p.wait(timeout=10)

@@ -316,14 +316,20 @@ def _call_retrying(session: Any, rid: str, verb: str, body: Any, raw: bytes | No
                    timeout_s: float) -> dict:
     """One command; while nobody answers yet (routes still forming just after the session
     opened), ask again until `timeout_s`. An empty answer means it was not delivered."""
-    deadline = time.monotonic() + timeout_s
+    t0 = time.monotonic()
+    deadline = t0 + timeout_s
     while True:
         left = deadline - time.monotonic()
         try:
             return client.call(session, rid, verb, body, raw=raw, timeout_s=max(0.2, left))
-        except CommandError:
+        except CommandError as exc:
             if time.monotonic() + 0.1 >= deadline:
-                raise
+                if exc.code != "internal":
+                    raise
+                raise CommandError(
+                    "internal", f"no reply from {rid}/cmd/{verb} in "
+                    f"{time.monotonic() - t0:.1f} s (runtime not running, or access denied)"
+                ) from exc
             time.sleep(0.1)
 
 

@@ -445,10 +445,13 @@ class Runtime:
                 self._index = 0
                 self.mission_state = "active" if self._mission else "idle"
                 self._paused = False
-                if self.avoid.peek().value.mode not in _PROTOCOL:  # type: ignore[union-attr]
+                mode = self.avoid.peek().value.mode  # type: ignore[union-attr]
+                if mode not in _PROTOCOL or not self._flagged:
+                    # A stop-turn-go whose obstacle is no longer sensed may be dropped: if
+                    # it is still there, the flag rises again and the protocol restarts.
                     self.avoid.send(av.AvoidState(mode=av.Mode.IDLE, since=now))
-                # else: the stop-turn-go in progress finishes first (the obstacle is still
-                # there), then the robot heads for the new goal from where it is.
+                # else: the obstacle is still sensed, so the stop-turn-go in progress
+                # finishes first, then the robot heads for the new goal from where it is.
                 self._emit({"type": "mission", "waypoints": len(self._mission)})
         plant = self.ports.status.peek()
         if plant is not None and plant.value.tumbled and self.mission_state == "active":

@@ -19,6 +19,7 @@ from virgort.config import ZenohConfig
 from virgort.errors import TransportError
 
 log = logging.getLogger(__name__)
+_DEFAULTS = ZenohConfig()
 
 
 def add_session_args(parser: argparse.ArgumentParser) -> None:
@@ -73,8 +74,12 @@ def build_zenoh_config(
             raise TransportError(f"cannot load zenoh config {zc.config_file}: {exc}") from exc
     else:
         conf = zenoh.Config()
-    # Over a file, only what was set explicitly (flags, --set, TOML) overrides it...
-    explicit = zc.model_fields_set if zc.config_file else set(type(zc).model_fields)
+    # Over a file, only what was set explicitly (flags, --set, TOML) overrides it. A
+    # config that went through a dump and re-validation (every --set does that) has all
+    # its fields marked "set", so explicit means: different from the built-in default.
+    fields = set(type(zc).model_fields)
+    explicit = ({n for n in fields if getattr(zc, n) != getattr(_DEFAULTS, n)}
+                if zc.config_file else fields)
     if "mode" in explicit:
         _insert(conf, "mode", zc.mode)
     lis = list(listen if listen is not None else zc.listen)
