@@ -96,6 +96,17 @@ def _run_loop(main: Any) -> Any:
     return run_real(main)
 
 
+def _finite(obj: Any) -> Any:
+    """JSON has no Infinity or NaN: such numbers become null."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
 def _install_stop(loop: asyncio.AbstractEventLoop, on_stop: Any) -> None:
     for sig in STOP_SIGNALS:
         loop.add_signal_handler(sig, on_stop)
@@ -161,7 +172,7 @@ async def _sim_main(cfg: VirgoConfig, zc: Any, world: Any, robots: list[str],
                 world.command(rid, cmd.left, cmd.right, now=clock.now())
 
             server.on_wheels(on_wheels, loop=loop)
-        log.warning("sim: serving %s", ", ".join(robots))
+        log.info("sim: serving %s", ", ".join(robots))
         sys.stderr.write(f"virgort sim: serving {', '.join(robots)}\n")
         sys.stderr.flush()
         world_task = asyncio.create_task(run_world(world, clock), name="world")
@@ -179,7 +190,7 @@ async def _sim_main(cfg: VirgoConfig, zc: Any, world: Any, robots: list[str],
         if world_exc is not None:
             raise world_exc
         summary = world.summary()
-        sys.stderr.write("virgort sim: " + json.dumps(summary, default=str) + "\n")
+        sys.stderr.write("virgort sim: " + json.dumps(_finite(summary), default=str) + "\n")
         return EXIT_OK
     finally:
         for s in servers:
@@ -222,7 +233,10 @@ async def _serve_robot(session: Any, cfg: VirgoConfig, loop: asyncio.AbstractEve
             if pub is not None:
                 pub.publish_event({"type": "plant_link", "alive": alive,
                                    "reason": None if alive else "plant liveliness lost"})
-            log.warning("plant %s: %s", rid, "alive" if alive else "GONE (liveliness lost)")
+            if alive:
+                log.info("plant %s: alive", rid)
+            else:
+                log.warning("plant %s: GONE (liveliness lost)", rid)
 
         plant = ZenohPlant(session, rid, on_link_change=on_link)
         runtime = Runtime(cfg, plant, MonotonicClock())
