@@ -299,11 +299,11 @@ def test_sim_serves_several_robots_and_exits_on_sigint():
 
 def test_one_run_process_serves_several_robots(procs) -> None:
     """`virgort run --robot r1 --robot r2` runs both runtimes in one process: each answers
-    its own commands and reaches its own target; SIGTERM stops both and exits 0."""
+    its own commands and reaches its own target in its own lane; SIGTERM stops both and exits 0."""
     p = procs(robot="r1", sim_args=["--robot", "r2"], run_args=["--robot", "r2"])
     assert p.cmd("goto", "0.12", "0.0").returncode == 0
     other = subprocess.run(
-        [sys.executable, "-m", "virgort", "cmd", "--robot", "r2", "goto", "0.1", "0.05",
+        [sys.executable, "-m", "virgort", "cmd", "--robot", "r2", "goto", "0.12", "0.17",
          *p.common], cwd=ROOT, capture_output=True, text=True, timeout=30)
     assert other.returncode == 0, other.stderr
     assert p.cmd("wait-idle", "--timeout", "40", timeout=60).returncode == 0
