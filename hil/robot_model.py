@@ -16,9 +16,7 @@ from virgort.messages import MagSample
 from virgort.sim.world import SimRobot, SimWorld
 
 # The firmware keeps the robot's only watchdog, as on the hardware; the world's own one
-# would trip a second time on the zeros the firmware already holds, so it is set out of
-# reach (one year).
-WORLD_WATCHDOG_OFF_S = 365 * 86400.0
+# would trip a second time on the zeros the firmware already holds, so it is turned off.
 
 
 class WorldRobot:
@@ -92,7 +90,7 @@ class WorldRobot:
 
 def world_config(cfg: VirgoConfig) -> VirgoConfig:
     """`cfg` for the world behind the firmware: the world's watchdog out of the way."""
-    return with_overrides(cfg, {"sim": {"watchdog_s": WORLD_WATCHDOG_OFF_S}})
+    return with_overrides(cfg, {"sim": {"watchdog": False}})
 
 
 def make_robot(cfg: VirgoConfig, scenario: str | Path | None, seed: int | None = None,

@@ -310,6 +310,10 @@ class SimConfig(Section):
         0.2, gt=0, le=2.0,
         description="Stop the wheels when no drive command came for this long, s.",
     )
+    watchdog: bool = Field(
+        True, description="The plant's own wheel watchdog (the mock firmware keeps its own "
+        "and turns this one off, as on the hardware)."
+    )
     watchdog_decel_mps2: float = Field(
         0.3, gt=0,
         description="Deceleration of a watchdog stop while above the stability speed, m/s².",

@@ -479,7 +479,7 @@ class SimWorld:
         if r.tumble is not None:
             r.left = r.right = r.v = r.omega = 0.0
             return
-        stale = now - r.cmd_t > sim.watchdog_s
+        stale = sim.watchdog and now - r.cmd_t > sim.watchdog_s
         if stale != r.watchdog_stopped and r.commands:
             r.watchdog_stopped = stale
             r._status_dirty = True

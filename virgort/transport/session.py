@@ -50,7 +50,13 @@ def zenoh_config_from_args(base: ZenohConfig, args: argparse.Namespace) -> Zenoh
         changes["config_file"] = args.zenoh_config
     if getattr(args, "no_multicast_scouting", False):
         changes["multicast_scouting"] = False
-    return base.model_copy(update=changes) if changes else base
+    # Rebuilt so that "set" means set on purpose: what differs from the built-in defaults
+    # (TOML, --set) plus every flag given, even one equal to a default (--mode peer over
+    # a client file). A config that went through a --set has all its fields marked set.
+    data = {n: getattr(base, n) for n in type(base).model_fields
+            if getattr(base, n) != getattr(_DEFAULTS, n)}
+    data.update(changes)
+    return ZenohConfig.model_validate(data)
 
 
 def _insert(conf: zenoh.Config, key: str, value: Any) -> None:
@@ -74,12 +80,13 @@ def build_zenoh_config(
             raise TransportError(f"cannot load zenoh config {zc.config_file}: {exc}") from exc
     else:
         conf = zenoh.Config()
-    # Over a file, only what was set explicitly (flags, --set, TOML) overrides it. A
-    # config that went through a dump and re-validation (every --set does that) has all
-    # its fields marked "set", so explicit means: different from the built-in default.
+    # Over a file, only what was set explicitly (flags, --set, TOML) overrides it (see
+    # `zenoh_config_from_args`; a config with every field marked set, as any re-validated
+    # one is, counts only what differs from the defaults).
     fields = set(type(zc).model_fields)
-    explicit = ({n for n in fields if getattr(zc, n) != getattr(_DEFAULTS, n)}
-                if zc.config_file else fields)
+    explicit = zc.model_fields_set if zc.config_file else fields
+    if explicit == fields and zc.config_file:
+        explicit = {n for n in fields if getattr(zc, n) != getattr(_DEFAULTS, n)}
     if "mode" in explicit:
         _insert(conf, "mode", zc.mode)
     lis = list(listen if listen is not None else zc.listen)
