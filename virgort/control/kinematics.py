@@ -67,7 +67,9 @@ def slew(current: float, target: float, max_up: float, max_down: float, dt: floa
         return current
     if current == 0.0 or (current > 0.0) == (target > 0.0) or target == 0.0:
         # Same side of zero (or starting/ending at zero): one leg only.
-        if abs(target) >= abs(current) and (current == 0.0 or target * current > 0.0):
+        # Signs compared, not multiplied: a product of tiny speeds underflows to 0.
+        if abs(target) >= abs(current) and (current == 0.0 or
+                                            (target > 0.0) == (current > 0.0)):
             step = max_up * dt
         else:
             step = max_down * dt
