@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from virgort.control.kinematics import (
@@ -131,6 +131,7 @@ def test_slew_table(current, target, up, down, dt, out):
 
 
 @given(speeds, speeds, rates, rates, st.floats(0.0, 0.2))
+@example(current=-5e-324, target=-0.0625, up=1.0, down=0.25, dt=0.125)  # product underflow
 def test_slew_splits_and_bounds(current, target, up, down, dt):
     """Two half steps equal one step; the result lies between current and target and
     moves no faster than the larger limit allows."""
