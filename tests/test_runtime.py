@@ -61,10 +61,13 @@ def _setup(cfg: VirgoConfig, obstacles=(), cut=None, cut_at=math.inf):
     return clock, world, plant, Runtime(cfg, plant, clock)
 
 
-async def _run_until(rt: Runtime, clock: LoopClock, t_end: float, stop_when=None) -> None:
+async def _run_until(rt: Runtime, clock: LoopClock, t_end: float, stop_when=None, *,
+                     on_tick=None, step: float = 0.05) -> None:
     task = asyncio.create_task(rt.run())
     while clock.now() < t_end:
-        await clock.sleep(0.05)
+        await clock.sleep(step)
+        if on_tick is not None:
+            on_tick(clock.now())
         if stop_when is not None and stop_when():
             break
     rt.shutdown()
@@ -249,23 +252,13 @@ def test_shutdown_from_speed_brakes_instead_of_tumbling() -> None:
 # end in a contact, a tumble or a half-applied change).
 
 
-async def _drive_until(rt: Runtime, clock: LoopClock, t_end: float, on_tick=None) -> None:
-    task = asyncio.create_task(rt.run())
-    while clock.now() < t_end:
-        await clock.sleep(0.01)
-        if on_tick is not None:
-            on_tick(clock.now())
-        if rt.mission_state != "active" and clock.now() > 1.0:
-            break
-    rt.shutdown()
-    await task
-
-
 def _box_run(cfg: VirgoConfig, on_tick_factory):
     async def main():
         clock, world, _plant, rt = _setup(cfg, obstacles=[Box(0.4, -0.05, 0.08)])
         rt.goto(0.8, 0.0)
-        await _drive_until(rt, clock, 80.0, on_tick_factory(rt))
+        await _run_until(rt, clock, 80.0,
+                         lambda: rt.mission_state != "active" and clock.now() > 1.0,
+                         on_tick=on_tick_factory(rt), step=0.01)
         return world.robots["r1"], rt
 
     return run_virtual(main())

@@ -64,7 +64,7 @@ class Goal:
 
 @dataclass(frozen=True, slots=True)
 class MissionCommand:
-    verb: str  # goto | waypoints | stop | resume | reset
+    verb: str  # "waypoints" (a goto is a one-point list); pause/estop act at once
     points: tuple[tuple[float, float], ...] = ()
 
 
@@ -105,7 +105,7 @@ class Runtime:
             "controller": LoopStats("controller", cfg.rates.controller_hz),
             "drivetrain": LoopStats("drivetrain", cfg.rates.drivetrain_hz),
         }
-        self._apply_params(cfg)
+        self.p = av.AvoidParams.from_config(cfg)
         self.detector = Detector(cfg.detector)
         # Mission (owned by the commander task).
         self._mission: list[tuple[float, float]] = []
@@ -271,9 +271,6 @@ class Runtime:
 
     def add_event_listener(self, fn: Callable[[dict[str, Any]], None]) -> None:
         self._listeners.append(fn)
-
-    def _apply_params(self, cfg: VirgoConfig) -> None:
-        self.p = av.AvoidParams.from_config(cfg)
 
     # ------------------------------------------------------------------ status
 
