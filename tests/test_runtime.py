@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import pytest
 
 from virgort.config import VirgoConfig, load_config
-from virgort.errors import ConfigError
+from virgort.errors import CommandError, ConfigError
 from virgort.messages import WheelCommand
 from virgort.runtime.clock import LoopClock, run_virtual
 from virgort.runtime.plant import PlantPorts
@@ -51,6 +51,9 @@ class FaultyPlant:
 
     def link_ok(self) -> bool:
         return True
+
+    def conflicts(self) -> tuple[str, ...]:
+        return ()
 
 
 def _setup(cfg: VirgoConfig, obstacles=(), cut=None, cut_at=math.inf):
@@ -161,7 +164,8 @@ def test_cancellation_also_stops_wheels() -> None:
 
 
 def test_estop_latches_until_reset() -> None:
-    """estop stops at once and holds through a resume; reset lets the mission go on."""
+    """estop stops at once and refuses a resume; reset clears it but (ISO 13850) does not
+    restart the robot: it stays still until a fresh resume, then the mission goes on."""
     cfg = load_config()
 
     async def main():
@@ -169,20 +173,30 @@ def test_estop_latches_until_reset() -> None:
         rt.goto(1.0, 0.0)
         task = asyncio.create_task(rt.run())
         await clock.sleep(3.0)
+        v_moving = world.robots["r1"].v
         rt.estop()
         assert plant.commands[-1].reason == "estop"
-        rt.resume()
+        with pytest.raises(CommandError) as refused:
+            rt.resume()
         await clock.sleep(2.0)
         v_held = world.robots["r1"].v
         rt.reset()
         await clock.sleep(2.0)
-        v_after = world.robots["r1"].v
+        v_after_reset = world.robots["r1"].v
+        mode_after_reset = rt.status()["mode"]
+        rt.resume()
+        await clock.sleep(2.0)
+        v_after_resume = world.robots["r1"].v
         rt.shutdown()
         await task
-        return v_held, v_after
+        return (v_moving, refused.value.code, v_held, v_after_reset, mode_after_reset,
+                v_after_resume, rt.mission_state)
 
-    v_held, v_after = run_virtual(main())
-    assert v_held == 0.0 and v_after > 0.01
+    v_moving, code, v_held, v_reset, mode_reset, v_resume, state = run_virtual(main())
+    assert v_moving > 0.01 and code == "estopped"
+    assert v_held == 0.0
+    assert v_reset == 0.0 and mode_reset == "paused"  # reset alone never moves it
+    assert v_resume > 0.01 and state == "active"
 
 
 def test_set_params_validates_and_names_field() -> None:
@@ -270,21 +284,27 @@ def test_obstacle_seen_during_estop_is_avoided_after_reset(estop_at: float) -> N
     stop-turn-go runs and the robot still reaches the target without contact."""
     cfg = load_config()
 
-    def factory(rt):
-        state = {"estopped": False, "reset": False}
+    state = {"estopped": False, "reset": False, "resumed": False}
 
+    def factory(rt):
         def tick(t):
             if not state["estopped"] and t >= estop_at:
                 rt.estop()
                 state["estopped"] = True
             elif state["estopped"] and not state["reset"] and t >= estop_at + 3.0:
-                rt.reset()
-                state["reset"] = True
+                rt.reset()  # clears the latch; the robot stays still until resumed
+                state["reset"] = t
+            elif state["reset"] and not state["resumed"] and t >= estop_at + 3.5:
+                rt.resume()
+                state["resumed"] = t
         return tick
 
     robot, rt = _box_run(cfg, factory)
+    assert state["resumed"], "the e-stop was never reset and resumed"
     assert rt.mission_state == "reached" and robot.contacts == 0
     assert rt.avoidance_events, "the obstacle was never avoided"
+    flagged_at = rt.detections[0]["t_s"]
+    assert estop_at <= flagged_at < state["reset"], "the obstacle was not flagged while e-stopped"
 
 
 @pytest.mark.parametrize("mode", ["stopped", "turning", "detour"])

@@ -18,6 +18,9 @@ from virgort.control.pure_pursuit import PursuitOutput, PursuitParams, pursue, s
 from virgort.errors import ConfigError
 from virgort.messages import Pose
 
+# A robot that has reached its final goal leaves DONE only beyond this many zone radii.
+DONE_HYSTERESIS = 1.5
+
 CCW = 1
 CW = -1
 
@@ -256,7 +259,14 @@ def step(
     cur = state
     if cur.mode in (Mode.IDLE, Mode.DONE):
         out = pursue(pose, goal, params.pursuit, final)
-        if not (out.reached and final):
+        # Hysteresis: once DONE, a robot nudged just past the zone's edge (noise, a
+        # coasting stop) stays DONE; only a goal well outside the zone restarts tracking.
+        # Without it the mode chattered tracking→done→tracking at the edge.
+        near = math.hypot(goal[0] - pose.x, goal[1] - pose.y) <= (
+            DONE_HYSTERESIS * params.pursuit.waypoint_zone)
+        if cur.mode is Mode.DONE and final and near:
+            pass
+        elif not (out.reached and final):
             cur = go(cur, _clear(Mode.TRACKING, t), "goal")
         elif cur.mode is Mode.IDLE:
             cur = go(cur, _clear(Mode.DONE, t), "goal reached")

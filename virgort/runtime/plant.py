@@ -44,3 +44,9 @@ class Plant(Protocol):
     def link_ok(self) -> bool:
         """False when the plant knows its link to the robot is down."""
         ...
+
+    def conflicts(self) -> tuple[str, ...]:
+        """What makes it unsafe to drive through this plant now, by name: e.g.
+        `runtime` (another runtime drives this robot id), `plant` (two plants answer for
+        it). Empty when all is well. The runtime holds the robot while any is present."""
+        ...

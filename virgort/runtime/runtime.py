@@ -28,9 +28,9 @@ from virgort.config import VirgoConfig, with_overrides
 from virgort.control import avoidance as av
 from virgort.control.kinematics import slew
 from virgort.detector import Detector
-from virgort.errors import ConfigError
-from virgort.messages import Detection, WheelCommand
-from virgort.runtime.channels import Fifo, Latest
+from virgort.errors import CommandError, ConfigError
+from virgort.messages import Detection, Pose, WheelCommand
+from virgort.runtime.channels import Latest
 from virgort.runtime.clock import Clock
 from virgort.runtime.plant import Plant, PlantPorts
 from virgort.runtime.stats import LoopStats
@@ -62,10 +62,9 @@ class Goal:
     mission: int
 
 
-@dataclass(frozen=True, slots=True)
-class MissionCommand:
-    verb: str  # "waypoints" (a goto is a one-point list); pause/estop act at once
-    points: tuple[tuple[float, float], ...] = ()
+# A pose farther than the robot can move since the last one (a restarted or a second
+# simulator, a relocalised robot) is not a pose to steer by: margin on top of the motion.
+POSE_JUMP_MARGIN_M = 0.02
 
 
 # Modes in which the stop-turn-go protocol is under way.
@@ -97,7 +96,6 @@ class Runtime:
         self.avoid: Latest[av.AvoidState] = Latest("avoid_state", clock)
         self.goal: Latest[Goal | None] = Latest("goal", clock)
         self.wheels: Latest[av.WheelTarget] = Latest("wheel_target", clock)
-        self.commands: Fifo[MissionCommand] = Fifo("commands", clock, maxsize=32)
         self.avoid.send(av.AvoidState(), t=0.0)  # no clock call: may be built outside a loop
         self.stats = {
             "sensing": LoopStats("sensing", cfg.rates.sensing_hz),
@@ -119,6 +117,11 @@ class Runtime:
         self.safe_stop: str | None = None
         self._fresh_since: float | None = None
         self._started_at: float | None = None
+        self._first_input_t: float | None = None  # when any input first arrived
+        self._link_seen = False
+        self._conflicts: tuple[str, ...] = ()
+        self._pose_jump: str | None = None  # latched until reset
+        self._last_pose: tuple[int, float, Pose] | None = None  # seq, arrival, pose
         # Drivetrain state.
         self._cmd_left = 0.0
         self._cmd_right = 0.0
@@ -211,19 +214,48 @@ class Runtime:
 
     # ------------------------------------------------------------------ commands
 
-    def goto(self, x: float, y: float) -> None:
-        self.commands.send_nowait(MissionCommand("waypoints", ((x, y),)))
+    def goto(self, x: float, y: float) -> int:
+        """Start a one-waypoint mission now; returns its id. Refused (CommandError
+        `estopped` or `held`) while the robot may not move: a mission accepted while the
+        plant is absent would start the robot long afterwards, when nobody expects it."""
+        return self.set_waypoints([(x, y)])
 
-    def set_waypoints(self, points: list[tuple[float, float]]) -> None:
-        self.commands.send_nowait(MissionCommand("waypoints", tuple(points)))
+    def set_waypoints(self, points: list[tuple[float, float]]) -> int:
+        """Replace the mission with `points` at once (status shows it as soon as this
+        returns); returns the new mission's id. Refused like `goto`."""
+        self._refuse_motion_if_held()
+        return self._start_mission(tuple(points))
 
     def stop(self) -> None:
         self._paused = True
         self._emit({"type": "stop", "reason": "command"})
 
     def resume(self) -> None:
+        """Lift a pause (from `stop` or `reset`). Refused while held, like `goto`."""
+        self._refuse_motion_if_held()
         self._paused = False
         self._emit({"type": "resume"})
+        log.info("%s: resumed by command", self.cfg.robot_id)
+
+    def hold_reason(self) -> str | None:
+        """Why the robot may not start moving now, or None."""
+        if self._estop:
+            return "estop"
+        if self.safe_stop is not None:
+            return f"safe_stop:{self.safe_stop}"
+        problem = self._problem()
+        if problem is not None:
+            return problem
+        if not self.plant.link_ok():
+            return "plant link down"
+        return None
+
+    def _refuse_motion_if_held(self) -> None:
+        if self._estop:
+            raise CommandError("estopped", "emergency stop is latched; send reset first")
+        why = self.hold_reason()
+        if why is not None:
+            raise CommandError("held", f"the robot is held ({why}); command not accepted")
 
     def estop(self) -> None:
         """Latched emergency stop: the wheels go to zero now, from the caller's context,
@@ -233,10 +265,17 @@ class Runtime:
         self._emit({"type": "estop"})
 
     def reset(self) -> None:
-        """Clear the e-stop latch (and a safe stop); a pause set by `stop` stays."""
+        """Clear the e-stop latch and a latched safe stop (a pose jump). As ISO 13850
+        asks, clearing never starts motion by itself: the robot is left paused until a
+        fresh `resume` or `goto`. A stop for inputs that are still stale stays."""
+        was = {"estop": self._estop, "safe_stop": self.safe_stop}
         self._estop = False
-        self.safe_stop = None
-        self._emit({"type": "reset"})
+        self._pose_jump = None
+        self._paused = True
+        if self.safe_stop is not None and self._problem() is None:
+            self.safe_stop = None
+        self._emit({"type": "reset", **was})
+        log.info("%s: reset (%s); paused until resume or goto", self.cfg.robot_id, was)
 
     def get_params(self) -> dict[str, Any]:
         out = {}
@@ -279,11 +318,18 @@ class Runtime:
         state = self.avoid.peek()
         goal = self.goal.peek()
         plant = self.ports.status.peek()
+        avoid_mode = state.value.mode.value if state else "idle"
+        # What the robot is doing: a hold wins over the protocol's mode, which is kept
+        # (it carries on from there once the hold is lifted).
+        mode = ("estopped" if self._estop else "safe_stop" if self.safe_stop is not None
+                else "paused" if self._paused else avoid_mode)
         return {
             "robot": self.cfg.robot_id,
             "t": self.clock.now(),
             "running": self.running,
-            "mode": state.value.mode.value if state else "idle",
+            "mode": mode,
+            "avoid_mode": avoid_mode,
+            "hold": self.hold_reason(),
             "mission": {
                 "state": self.mission_state,
                 "id": self._mission_id,
@@ -296,6 +342,7 @@ class Runtime:
             "estop": self._estop,
             "safe_stop": self.safe_stop,
             "stale": sorted(k for k, v in self._stale.items() if v),
+            "conflicts": list(self._conflicts),
             "pose": None if pose is None else {
                 "x_m": pose.value.x, "y_m": pose.value.y,
                 "yaw_deg": math.degrees(pose.value.yaw), "v_mps": pose.value.v,
@@ -316,7 +363,7 @@ class Runtime:
             "channels": {
                 c.name: asdict(c.statistics())
                 for c in (self.ports.mag, self.ports.pose, self.detection, self.avoid,
-                          self.goal, self.wheels, self.commands)
+                          self.goal, self.wheels)
             },
         }
 
@@ -433,23 +480,30 @@ class Runtime:
 
     # -- commander
 
+    def _start_mission(self, points: tuple[tuple[float, float], ...]) -> int:
+        """The commander's mission changes here, synchronously on the loop, so a
+        command's reply and the next status already describe the new mission."""
+        try:
+            now = self.clock.now()
+        except RuntimeError:  # built and given a mission before the loop runs
+            now = 0.0
+        self._mission = list(points)
+        self._mission_id += 1
+        self._index = 0
+        self.mission_state = "active" if self._mission else "idle"
+        self._paused = False
+        mode = self.avoid.peek().value.mode  # type: ignore[union-attr]
+        if mode not in _PROTOCOL or not self._flagged:
+            # A stop-turn-go whose obstacle is no longer sensed may be dropped: if
+            # it is still there, the flag rises again and the protocol restarts.
+            self.avoid.send(av.AvoidState(mode=av.Mode.IDLE, since=now), t=now)
+        # else: the obstacle is still sensed, so the stop-turn-go in progress
+        # finishes first, then the robot heads for the new goal from where it is.
+        self._emit({"type": "mission", "id": self._mission_id,
+                    "waypoints": len(self._mission)})
+        return self._mission_id
+
     def _commander_tick(self, now: float) -> None:
-        for item in self.commands.drain():
-            cmd = item.value
-            if cmd.verb == "waypoints":
-                self._mission = list(cmd.points)
-                self._mission_id += 1
-                self._index = 0
-                self.mission_state = "active" if self._mission else "idle"
-                self._paused = False
-                mode = self.avoid.peek().value.mode  # type: ignore[union-attr]
-                if mode not in _PROTOCOL or not self._flagged:
-                    # A stop-turn-go whose obstacle is no longer sensed may be dropped: if
-                    # it is still there, the flag rises again and the protocol restarts.
-                    self.avoid.send(av.AvoidState(mode=av.Mode.IDLE, since=now))
-                # else: the obstacle is still sensed, so the stop-turn-go in progress
-                # finishes first, then the robot heads for the new goal from where it is.
-                self._emit({"type": "mission", "waypoints": len(self._mission)})
         plant = self.ports.status.peek()
         if plant is not None and plant.value.tumbled and self.mission_state == "active":
             self.mission_state = "failed"
@@ -480,16 +534,23 @@ class Runtime:
     def _controller_tick(self, now: float) -> None:
         safety = self.cfg.safety
         pose_item = self.ports.pose.get()
-        pose_stale = (now - pose_item.t > safety.pose_max_age_s if pose_item
-                      else self._grace_over(now))
-        self._set_stale("pose", pose_stale)
         mag = self.ports.mag.peek()
-        mag_stale = now - mag.t > safety.sensor_max_age_s if mag else self._grace_over(now)
-        self._set_stale("sensor", mag_stale)
+        link = self.plant.link_ok()
+        self._link_seen = self._link_seen or link
+        if self._first_input_t is None and (pose_item or mag or link):
+            self._first_input_t = now
+        self._set_stale("pose", now - pose_item.t > safety.pose_max_age_s if pose_item
+                        else self._never_came(now, safety.pose_max_age_s))
+        self._set_stale("sensor", now - mag.t > safety.sensor_max_age_s if mag
+                        else self._never_came(now, safety.sensor_max_age_s))
         goal_item = self.goal.peek()
-        goal_stale = goal_item is None or now - goal_item.t > self.cfg.safety.target_max_age_s
-        self._set_stale("goal", goal_stale and self._grace_over(now))
-        self._set_stale("link", not self.plant.link_ok())
+        self._set_stale("goal", now - goal_item.t > safety.target_max_age_s if goal_item
+                        else self._never_came(now, safety.target_max_age_s))
+        self._set_stale("link", not link and (
+            self._link_seen or self._never_came(now, safety.pose_max_age_s)))
+        if pose_item is not None:
+            self._check_pose_jump(now, pose_item.seq, pose_item.value)
+        self._set_conflicts(tuple(self.plant.conflicts()))
         self._update_safe_stop(now)
         state_item = self.avoid.peek()
         assert state_item is not None
@@ -532,7 +593,8 @@ class Runtime:
     def _drivetrain_tick(self, now: float) -> None:
         item = self.wheels.get()
         if item is None or now - item.t > self.cfg.safety.wheels_max_age_s:
-            self._set_stale("controller", item is not None or self._grace_over(now))
+            self._set_stale("controller", item is not None or self._never_came(
+                now, self.cfg.safety.wheels_max_age_s))
             target = av.WheelTarget(0.0, 0.0, self._protective(), "stale:controller")
         elif item.seq <= self._hold_until_seq:
             # A preempted stop holds until the controller has seen it.
@@ -583,9 +645,14 @@ class Runtime:
 
     # ------------------------------------------------------------------ safety
 
-    def _grace_over(self, now: float) -> bool:
+    def _never_came(self, now: float, max_age: float) -> bool:
+        """Is an input that has not arrived yet overdue? After the start-up grace, yes;
+        and once any other input has arrived, it is held to its own maximum age from
+        then (a dead sensor beside a live pose is not given the whole grace)."""
         start = self._started_at if self._started_at is not None else now
-        return now - start > self.cfg.safety.startup_grace_s
+        if now - start > self.cfg.safety.startup_grace_s:
+            return True
+        return self._first_input_t is not None and now - self._first_input_t > max_age
 
     def _set_stale(self, what: str, stale: bool) -> None:
         was = self._stale.get(what, False)
@@ -593,21 +660,73 @@ class Runtime:
             return
         self._stale[what] = stale
         if stale:
-            log.warning("input stale: %s", what)
+            log.warning("%s: input stale: %s", self.cfg.robot_id, what)
+        else:
+            log.warning("%s: input ok again: %s", self.cfg.robot_id, what)
 
-    def _update_safe_stop(self, now: float) -> None:
+    def _set_conflicts(self, conflicts: tuple[str, ...]) -> None:
+        if conflicts == self._conflicts:
+            return
+        if conflicts:
+            log.warning("%s: conflict: %s", self.cfg.robot_id, ", ".join(conflicts))
+        else:
+            log.warning("%s: conflict gone (was %s)", self.cfg.robot_id,
+                        ", ".join(self._conflicts))
+        self._conflicts = conflicts
+
+    def _check_pose_jump(self, now: float, seq: int, pose: Pose) -> None:
+        last = self._last_pose
+        if last is not None and seq == last[0]:
+            return
+        self._last_pose = (seq, now, pose)
+        if last is None or self._pose_jump is not None:
+            return
+        _, t_prev, prev = last
+        # The plant's own stamps and our arrival times: the larger gap bounds the motion
+        # (a stamp that went backwards is a restarted plant: only the margin is allowed).
+        dt = max(now - t_prev, pose.t - prev.t, 0.0)
+        reach = 1.5 * self.cfg.robot.max_wheel_speed_mps * dt + POSE_JUMP_MARGIN_M
+        jump = math.hypot(pose.x - prev.x, pose.y - prev.y)
+        if jump > reach:
+            self._pose_jump = (f"pose jumped {jump * 100:.1f} cm in {dt:.3f} s "
+                               f"(at most {reach * 100:.1f} cm possible)")
+            log.warning("%s: %s: a restarted or second plant? held until reset",
+                        self.cfg.robot_id, self._pose_jump)
+
+    def _problem(self) -> str | None:
+        """What the inputs say is wrong now (for the safe stop's name), or None."""
+        parts = []
+        if self._pose_jump is not None:
+            parts.append("pose_jump")
+        if self._conflicts:
+            parts.append("conflict:" + ",".join(self._conflicts))
         stale = sorted(k for k, v in self._stale.items() if v)
         if stale:
+            parts.append("stale:" + ",".join(stale))
+        return ";".join(parts) or None
+
+    def _update_safe_stop(self, now: float) -> None:
+        problem = self._problem()
+        if problem is not None:
             self._fresh_since = None
-            if self.safe_stop is None and (self.mission_state == "active" or self._moving()):
-                self.safe_stop = "stale:" + ",".join(stale)
-                self._emit({"type": "safe_stop", "reason": self.safe_stop})
+            # Stale inputs matter while there is something to stop; a conflict or a
+            # jump holds even an idle robot, so that no command starts it.
+            latch = (self._pose_jump is not None or bool(self._conflicts)
+                     or self.mission_state == "active" or self._moving())
+            if self.safe_stop != problem and (self.safe_stop is not None or latch):
+                was, self.safe_stop = self.safe_stop, problem
+                self._emit({"type": "safe_stop", "reason": problem, "was": was})
+                log.warning("%s: safe stop: %s", self.cfg.robot_id, problem)
             return
-        if self.safe_stop is not None and self.safe_stop.startswith("stale:"):
+        if self.safe_stop is not None:
             if self._fresh_since is None:
                 self._fresh_since = now
             elif now - self._fresh_since >= self.cfg.safety.recover_s:
                 self._emit({"type": "recovered", "after": self.safe_stop})
+                resuming = self.mission_state == "active" and not self._paused
+                log.warning("%s: recovered from safe stop (%s): inputs fresh for %.2f s%s",
+                            self.cfg.robot_id, self.safe_stop, self.cfg.safety.recover_s,
+                            f"; resuming mission {self._mission_id}" if resuming else "")
                 self.safe_stop = None
 
     def _moving(self) -> bool:

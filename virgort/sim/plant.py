@@ -77,3 +77,6 @@ class InProcessPlant:
 
     def link_ok(self) -> bool:
         return True
+
+    def conflicts(self) -> tuple[str, ...]:
+        return ()  # one process, one world: nobody else can drive this robot

@@ -35,8 +35,8 @@ MAX_IN_FLIGHT = 32  # commands handed to the loop and not yet answered
 class CommandTarget(Protocol):
     """The part of `virgort.runtime.runtime.Runtime` that commands reach."""
 
-    def goto(self, x: float, y: float) -> None: ...
-    def set_waypoints(self, points: list[tuple[float, float]]) -> None: ...
+    def goto(self, x: float, y: float) -> int: ...
+    def set_waypoints(self, points: list[tuple[float, float]]) -> int: ...
     def stop(self) -> None: ...
     def resume(self) -> None: ...
     def estop(self) -> None: ...
@@ -283,12 +283,12 @@ class CommandServer:
             raise CommandError("estopped", "emergency stop is latched; send reset first")
         if verb == "goto":
             assert isinstance(req, GotoReq)
-            t.goto(req.x_m, req.y_m)
-            return {"accepted": "goto", "target": [req.x_m, req.y_m]}
+            mission = t.goto(req.x_m, req.y_m)
+            return {"accepted": "goto", "mission": mission, "target": [req.x_m, req.y_m]}
         if verb == "waypoints":
             assert isinstance(req, WaypointsReq)
-            t.set_waypoints([(p.x_m, p.y_m) for p in req.points])
-            return {"accepted": "waypoints", "count": len(req.points)}
+            mission = t.set_waypoints([(p.x_m, p.y_m) for p in req.points])
+            return {"accepted": "waypoints", "mission": mission, "count": len(req.points)}
         if verb in ("stop", "resume", "estop", "reset"):
             getattr(t, verb)()
             return {"accepted": verb}

@@ -50,6 +50,9 @@ class ZenohPlant:
     def link_ok(self) -> bool:
         return self._plant_alive
 
+    def conflicts(self) -> tuple[str, ...]:
+        return ()
+
     def command_wheels(self, cmd: WheelCommand) -> None:
         try:
             self._pub_wheels.put(codec.encode_wheels(cmd))
