@@ -560,7 +560,11 @@ class Runtime:
             return
         pose = pose_item.value
         goal = None if goal_item is None or goal_item.value is None else goal_item.value
-        hold = self._estop or self._paused or self.safe_stop is not None
+        # Never start on the strength of some inputs only: until the magnetometer and
+        # the link have each been heard once, the robot waits (the detector is blind).
+        waiting = [name for name, ok in (("sensor", mag is not None),
+                                         ("link", self._link_seen)) if not ok]
+        hold = self._estop or self._paused or self.safe_stop is not None or bool(waiting)
         if hold and self._hold_since is None:
             self._hold_since = now
         elif not hold and self._hold_since is not None:
@@ -576,7 +580,8 @@ class Runtime:
                     self._record_transition(ev)
                 self.avoid.send(new)
             reason = "estop" if self._estop else ("paused" if self._paused else (
-                f"safe_stop:{self.safe_stop}" if self.safe_stop else "idle"))
+                f"safe_stop:{self.safe_stop}" if self.safe_stop else (
+                    "waiting:" + ",".join(waiting) if waiting else "idle")))
             self.wheels.send(
                 av.WheelTarget(0.0, 0.0, av.protective_decel(pose.v, self.p), reason)
             )
