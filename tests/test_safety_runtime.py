@@ -108,7 +108,7 @@ def test_a_sensor_that_never_reports_holds_the_robot_at_its_own_age() -> None:
     cfg = with_overrides(load_config(), {"safety": {"startup_grace_s": 2.0}})
 
     async def main():
-        clock, world, plant, rt = _rig(cfg, silent={"mag": (0.0, math.inf)})
+        clock, world, _plant, rt = _rig(cfg, silent={"mag": (0.0, math.inf)})
         rt.goto(0.5, 0.0)
         st = await _sample(rt, clock, 3.0)
         return world.robots["r1"], st
@@ -123,7 +123,7 @@ def test_the_safe_stop_names_what_is_stale_now() -> None:
     name follows what is stale now instead of keeping the first one."""
 
     async def main():
-        clock, world, plant, rt = _rig(link_down=(1.0, 1.6), silent={"mag": (1.2, math.inf)})
+        clock, _world, _plant, rt = _rig(link_down=(1.0, 1.6), silent={"mag": (1.2, math.inf)})
         rt.goto(0.5, 0.0)
         return await _sample(rt, clock, 3.0)
 
@@ -139,7 +139,7 @@ def test_goto_while_the_plant_is_absent_is_refused_with_the_reason() -> None:
     when the plant turns up."""
 
     async def main():
-        clock, world, plant, rt = _rig(link_down=(0.0, 3.0),
+        clock, world, _plant, rt = _rig(link_down=(0.0, 3.0),
                                        silent={"mag": (0.0, 3.0), "pose": (0.0, 3.0)})
         task = asyncio.create_task(rt.run())
         await clock.sleep(1.0)
@@ -161,13 +161,13 @@ def test_a_running_mission_resumes_after_a_safe_stop_and_says_so(caplog) -> None
     cfg = load_config()
 
     async def main():
-        clock, world, plant, rt = _rig(cfg, silent={"pose": (3.0, 4.0)})
+        clock, world, _plant, rt = _rig(cfg, silent={"pose": (3.0, 4.0)})
         rt.goto(1.0, 0.0)
         st = await _sample(rt, clock, 8.0)
         return world.robots["r1"], st
 
     with caplog.at_level(logging.WARNING, logger="virgort.runtime"):
-        robot, st = run_virtual(main())
+        _robot, st = run_virtual(main())
     stops = [s for s in st if s["safe_stop"] == "stale:pose"]
     assert stops and all(s["mode"] == "safe_stop" for s in stops)
     assert st[-1]["safe_stop"] is None and st[-1]["mission"]["state"] == "active"
@@ -180,7 +180,7 @@ def test_status_shows_the_new_mission_as_soon_as_goto_returns() -> None:
     """The goto's return value is the new mission's id and status already shows it."""
 
     async def main():
-        clock, world, plant, rt = _rig()
+        clock, _world, _plant, rt = _rig()
         task = asyncio.create_task(rt.run())
         first = rt.goto(0.05, 0.0)
         await clock.sleep(5.0)
@@ -202,7 +202,7 @@ def test_a_pose_jump_holds_until_reset_and_reset_does_not_restart() -> None:
     pose_jump, latched; reset leaves the robot paused; resume drives again."""
 
     async def main():
-        clock, world, plant, rt = _rig(pose_shift=(2.0, 0.4))
+        clock, _world, _plant, rt = _rig(pose_shift=(2.0, 0.4))
         rt.goto(1.5, 0.0)
         st = await _sample(rt, clock, 9.0, actions={
             5.0: rt.reset, 7.0: rt.resume})
@@ -223,7 +223,7 @@ def test_a_conflict_holds_even_an_idle_robot_and_lifts_when_gone() -> None:
     goto refused while it lasts; once it is gone the mission goes on."""
 
     async def main():
-        clock, world, plant, rt = _rig(conflict=(2.0, 4.0, ("runtime",)))
+        clock, _world, _plant, rt = _rig(conflict=(2.0, 4.0, ("runtime",)))
         rt.goto(1.0, 0.0)
         refused = []
 
@@ -249,7 +249,7 @@ def test_status_mode_shows_the_hold(verb: str, mode: str) -> None:
     """While e-stopped or paused, status says so rather than `tracking`."""
 
     async def main():
-        clock, world, plant, rt = _rig()
+        clock, _world, _plant, rt = _rig()
         rt.goto(1.0, 0.0)
         return await _sample(rt, clock, 4.0, actions={2.0: getattr(rt, verb)})
 
