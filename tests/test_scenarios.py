@@ -49,10 +49,10 @@ def test_fast_approach_brakes_and_does_not_tumble() -> None:
 
 
 def test_fast_approach_without_slow_down_tumbles() -> None:
-    """With the stability threshold set far above the cruise speed the stop is abrupt,
-    the tumble model fires and the run fails with exit code 1."""
+    """With the stability threshold at the motors' top speed (above the 6 cm/s cruise)
+    the stop is abrupt, the tumble model fires and the run fails with exit code 1."""
     res = virgort("scenario", str(SCEN / "fast_approach.toml"), "--json", "--quiet",
-                  "--set", "avoidance.stability_speed_mps=1.0")
+                  "--set", "avoidance.stability_speed_mps=0.062")
     s = json.loads(res.stdout)
     assert res.returncode == 1
     assert s["tumbled"] is True and s["avoidance_events"][0]["braked"] is False

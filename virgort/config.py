@@ -6,6 +6,11 @@ every key there is documented here once. Keys carry their unit in the name; valu
 SI inside the program except where the name says otherwise (`_deg`, `_ut`, `_cm`).
 
 Load order: built-in defaults < `--config FILE` < each `--set section.key=value`.
+
+Types are strict everywhere a user gives a value (files, `--set`, a scenario's `[set]`,
+`config.set` over Zenoh): a string or a boolean is not a number, a number is not a
+boolean; an integer is a valid float. Distances that steer the robot are at most
+`MAX_STEER_M`; every maximum input age (and the start-up grace) is at most 2 s.
 """
 
 from __future__ import annotations
@@ -19,6 +24,22 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from virgort.errors import ConfigError
+
+# Longest look-ahead, waypoint zone, detour or slow-down distance, m. The robot is 6 cm
+# across and the paper's arena about a metre; a steering distance of more than a few
+# metres means nothing (a 1000 m waypoint zone counts every goal as reached at once).
+MAX_STEER_M = 5.0
+# Longest input age, s (README: "the maximum input ages are capped at 2 s").
+MAX_AGE_S = 2.0
+
+
+class CrossFieldError(ValueError):
+    """A combination of keys is wrong: `field` is the dotted key to fix, relative to the
+    model that raised it (its section is prefixed when the error is reported)."""
+
+    def __init__(self, field: str, message: str):
+        self.field = field
+        super().__init__(message)
 
 
 class Section(BaseModel):
@@ -57,6 +78,7 @@ class MagnetsConfig(Section):
     magnet: str = Field(
         "d", description="Catalogue name of the magnet (`virgort design catalog`)."
     )
+
     separation_m: float = Field(
         0.04, gt=0, description="Gap W between the two inner pole faces, m."
     )
@@ -166,17 +188,28 @@ class DetectorConfig(Section):
 
     @model_validator(mode="after")
     def _hysteresis(self) -> DetectorConfig:
+        if self.threshold_ut >= self.max_field_ut:
+            raise CrossFieldError(
+                "threshold_ut", f"{self.threshold_ut} µT must be below max_field_ut "
+                f"({self.max_field_ut} µT): a larger change is never read, detection is off")
         if self.release_ut >= self.threshold_ut:
-            raise ValueError("release_ut must be below threshold_ut")
+            raise CrossFieldError("release_ut", f"{self.release_ut} µT must be below "
+                                  f"threshold_ut ({self.threshold_ut} µT)")
         if self.admit_ut >= self.threshold_ut:
-            raise ValueError("admit_ut must be below threshold_ut")
+            raise CrossFieldError("admit_ut", f"{self.admit_ut} µT must be below "
+                                  f"threshold_ut ({self.threshold_ut} µT)")
         return self
 
 
 class RatesConfig(Section):
     """Loop rates of the four tasks."""
 
-    sensing_hz: float = Field(80.0, gt=0, le=1000, description="Sensing + detection, Hz.")
+    sensing_hz: float = Field(
+        80.0, gt=0, le=1000,
+        description="Expected magnetometer sample rate: sensing and detection run on every "
+        "sample as it arrives, this is only the period the sensing task's timing statistics "
+        "are measured against, Hz.",
+    )
     commander_hz: float = Field(10.0, gt=0, le=1000, description="Waypoint commander, Hz.")
     controller_hz: float = Field(50.0, gt=0, le=1000, description="Trajectory controller, Hz.")
     drivetrain_hz: float = Field(100.0, gt=0, le=1000, description="Drivetrain, Hz.")
@@ -191,20 +224,26 @@ class ControllerConfig(Section):
         "routine stop may be abrupt, as in the paper's experiments).",
     )
     lookahead_min_m: float = Field(
-        0.12, gt=0, description="L1, minimum look-ahead (2 × robot diameter), m."
+        0.12, gt=0, le=MAX_STEER_M,
+        description="L1, minimum look-ahead (2 × robot diameter), m.",
     )
-    lookahead_max_m: float = Field(0.30, gt=0, description="L2, maximum look-ahead, m.")
+    lookahead_max_m: float = Field(
+        0.30, gt=0, le=MAX_STEER_M, description="L2, maximum look-ahead, m."
+    )
     waypoint_zone_m: float = Field(
-        0.02, gt=0, description="Radius around a waypoint inside which it counts as reached, m."
+        0.02, gt=0, le=MAX_STEER_M,
+        description="Radius around a waypoint inside which it counts as reached, m.",
     )
     min_turn_radius_m: float = Field(
-        0.10, ge=0, description="Curvature regulation: slow down on arcs tighter than this, m."
+        0.10, ge=0, le=MAX_STEER_M,
+        description="Curvature regulation: slow down on arcs tighter than this, m.",
     )
     min_speed_mps: float = Field(
         0.01, ge=0, description="Floor of the regulated forward speed, m/s."
     )
     approach_dist_m: float = Field(
-        0.08, ge=0, description="Slow down over this distance before the final waypoint, m."
+        0.08, ge=0, le=MAX_STEER_M,
+        description="Slow down over this distance before the final waypoint, m.",
     )
     rotate_in_place_deg: float = Field(
         90.0, gt=0, le=180, description="Turn on the spot when the goal is further off, deg."
@@ -216,7 +255,8 @@ class ControllerConfig(Section):
     @model_validator(mode="after")
     def _lookahead(self) -> ControllerConfig:
         if self.lookahead_max_m < self.lookahead_min_m:
-            raise ValueError("lookahead_max_m must not be below lookahead_min_m")
+            raise CrossFieldError("lookahead_max_m", f"{self.lookahead_max_m} m must not be "
+                                  f"below lookahead_min_m ({self.lookahead_min_m} m)")
         return self
 
 
@@ -226,7 +266,8 @@ class AvoidanceConfig(Section):
     enabled: bool = Field(True, description="React to detections at all.")
     stability_speed_mps: float = Field(
         0.04, gt=0,
-        description="Above this speed an abrupt stop tumbles the ball: brake first, m/s.",
+        description="Above this speed an abrupt stop tumbles the ball: brake first (at "
+        "most the motors' top speed, robot.max_wheel_speed_mps; there it never brakes), m/s.",
     )
     brake_decel_mps2: float = Field(
         0.15, gt=0, description="Deceleration used when braking from above the threshold, m/s²."
@@ -238,7 +279,8 @@ class AvoidanceConfig(Section):
     turn_deg: float = Field(90.0, gt=0, le=180, description="On-the-spot turn angle, deg.")
     turn_tolerance_deg: float = Field(3.0, gt=0, description="Turn counts as done within, deg.")
     detour_m: float = Field(
-        0.12, gt=0, description="Distance to the intermediate waypoint (L1 in eq. 5), m."
+        0.12, gt=0, le=MAX_STEER_M,
+        description="Distance to the intermediate waypoint (L1 in eq. 5), m.",
     )
     detour_timeout_s: float = Field(
         15.0, gt=0, description="Give up the intermediate waypoint after this long, s."
@@ -275,9 +317,12 @@ class SafetyConfig(Section):
     wheels_max_age_s: float = Field(
         0.25, gt=0, le=2.0, description="Controller's wheel target, s."
     )
-    target_max_age_s: float = Field(1.0, gt=0, le=10.0, description="Commander's target, s.")
+    target_max_age_s: float = Field(
+        1.0, gt=0, le=MAX_AGE_S, description="Commander's target, s."
+    )
     startup_grace_s: float = Field(
-        2.0, ge=0, description="Time allowed for first inputs after start, s."
+        2.0, ge=0, le=MAX_AGE_S,
+        description="Time allowed for first inputs after start (an age like the others), s.",
     )
     recover_s: float = Field(
         1.0, ge=0,
@@ -318,7 +363,7 @@ class SimConfig(Section):
         0.3, gt=0,
         description="Deceleration of a watchdog stop while above the stability speed, m/s².",
     )
-    seed: int = Field(1, description="Random seed for noise.")
+    seed: int = Field(1, ge=0, le=2**63 - 1, description="Random seed for noise (≥ 0).")
     status_hz: float = Field(
         10.0, gt=0, le=1000, description="Plant status rate (edges are also sent at once), Hz."
     )
@@ -362,7 +407,8 @@ class ZenohConfig(Section):
         True, description="Peers tell each other about peers (finds all from one endpoint)."
     )
     lease_ms: int = Field(
-        1000, ge=100, description="Link lease: a frozen peer is seen after about this, ms."
+        1000, ge=100, le=60_000,
+        description="Link lease: a frozen peer is seen after about this (at most a minute), ms.",
     )
     config_file: str | None = Field(None, description="A Zenoh JSON5 config loaded first.")
 
@@ -390,7 +436,10 @@ class SerialConfig(Section):
 
     port: str | None = Field(None, description="Serial device, e.g. /dev/ttyACM0.")
     baud: int = Field(115200, gt=0, description="Baud rate.")
-    watchdog_s: float = Field(0.2, gt=0, description="Firmware stops the wheels after, s.")
+    watchdog_s: float = Field(
+        0.2, gt=0, le=2.0,
+        description="Firmware stops the wheels after this long without a command, s.",
+    )
     heartbeat_hz: float = Field(20.0, gt=0, description="Bridge heartbeat rate, Hz.")
     reconnect_s: float = Field(0.5, gt=0, description="Wait between reconnect attempts, s.")
     command_timeout_s: float = Field(
@@ -425,15 +474,21 @@ class VirgoConfig(Section):
     def _consistent(self) -> VirgoConfig:
         # Combinations no single section can check (each message names the key to fix).
         vmax = self.robot.max_wheel_speed_mps
+        motors = f"the motors' {vmax:.4f} m/s (robot.motor_max_rpm, robot.wheel_diameter_m)"
         if self.controller.cruise_speed_mps > vmax:
-            raise ValueError(
-                f"controller.cruise_speed_mps {self.controller.cruise_speed_mps} is above the "
-                f"motors' {vmax:.4f} m/s (robot.motor_max_rpm, robot.wheel_diameter_m)"
-            )
+            raise CrossFieldError(
+                "controller.cruise_speed_mps",
+                f"{self.controller.cruise_speed_mps} is above {motors}")
+        if self.avoidance.stability_speed_mps > vmax:
+            raise CrossFieldError(
+                "avoidance.stability_speed_mps",
+                f"{self.avoidance.stability_speed_mps} is above {motors}; at the motors' "
+                "top speed the robot already never brakes")
         if self.avoidance.brake_decel_mps2 > self.drivetrain.max_decel_mps2:
-            raise ValueError(
-                "avoidance.brake_decel_mps2 must not exceed drivetrain.max_decel_mps2"
-            )
+            raise CrossFieldError(
+                "avoidance.brake_decel_mps2",
+                f"{self.avoidance.brake_decel_mps2} must not exceed drivetrain.max_decel_mps2 "
+                f"({self.drivetrain.max_decel_mps2})")
         return self
 
 
@@ -441,14 +496,49 @@ class VirgoConfig(Section):
 # Loading
 
 
-def _describe(err: ValidationError, source: str) -> ConfigError:
+def describe_error(err: ValidationError) -> tuple[str, str | None]:
+    """(message, dotted field) of the first error: one line, never the whole input.
+
+    A `CrossFieldError` names its own key; any other input is shown only when it is a
+    single value (a table or list is cut to 60 characters)."""
     first = err.errors()[0]
-    field = ".".join(str(p) for p in first["loc"]) or None
+    loc = [str(p) for p in first["loc"]]
     more = len(err.errors()) - 1
-    msg = first["msg"] + (f" (and {more} more)" if more else "")
-    if "input" in first and first["type"] != "missing":
-        msg += f"; got {first['input']!r}"
+    cause = first.get("ctx", {}).get("error")
+    if isinstance(cause, CrossFieldError):
+        loc.append(cause.field)
+        msg = str(cause)
+    else:
+        msg = first["msg"]
+        if "input" in first and first["type"] != "missing":
+            got = repr(first["input"])
+            msg += f"; got {got if len(got) <= 60 else got[:57] + '...'}"
+    if more:
+        msg += f" (and {more} more)"
+    return msg, ".".join(loc) or None
+
+
+def _describe(err: ValidationError, source: str) -> ConfigError:
+    msg, field = describe_error(err)
     return ConfigError(msg, source=source, field=field)
+
+
+def strict_json(data: Any, path: str = "") -> str:
+    """`data` as JSON text for strict validation. TOML values JSON has no type for
+    (dates, times) are refused here, naming the dotted key."""
+    def check(v: Any, where: str) -> None:
+        if isinstance(v, dict):
+            for k, x in v.items():
+                check(x, f"{where}.{k}" if where else str(k))
+        elif isinstance(v, (list, tuple)):
+            for i, x in enumerate(v):
+                check(x, f"{where}.{i}" if where else str(i))
+        elif v is not None and not isinstance(v, (bool, int, float, str)):
+            raise ConfigError(f"a {type(v).__name__} is not a setting (give a number, "
+                              "boolean, string or array)", field=where or None)
+
+    check(data, path)
+    return json.dumps(data, ensure_ascii=False)
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -457,6 +547,9 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     try:
         with p.open("rb") as fh:
             return tomllib.load(fh)
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"not a text file (TOML must be UTF-8; byte {exc.object[exc.start]:#04x}"
+                          f" at offset {exc.start} is not)", source=str(p)) from exc
     except FileNotFoundError as exc:
         raise ConfigError("file not found", source=str(p)) from exc
     except tomllib.TOMLDecodeError as exc:
@@ -504,10 +597,24 @@ def merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
 
 
 def build_config(data: dict[str, Any], *, source: str = "config") -> VirgoConfig:
+    """Validate `data` strictly (see the module doc); errors name `source` and the field."""
     try:
-        return VirgoConfig.model_validate(data)
+        text = strict_json(data)
+    except ConfigError as exc:
+        raise ConfigError(str(exc).removeprefix(f"{exc.field}: "), source=source,
+                          field=exc.field) from exc
+    try:
+        cfg = VirgoConfig.model_validate_json(text, strict=True)
     except ValidationError as exc:
         raise _describe(exc, source) from exc
+    # The catalogue imports this module, and the defaults above are built at import time,
+    # so the magnet's name is checked here rather than in MagnetsConfig.
+    from virgort.magnetics.catalog import CATALOG
+
+    if cfg.magnets.magnet not in CATALOG:
+        raise ConfigError(f"unknown magnet {cfg.magnets.magnet!r} (known: "
+                          f"{', '.join(sorted(CATALOG))})", source=source, field="magnets.magnet")
+    return cfg
 
 
 def load_config(
@@ -526,15 +633,19 @@ def load_config(
     return build_config(data, source=source)
 
 
-def with_overrides(cfg: VirgoConfig, overrides: dict[str, Any] | list[str]) -> VirgoConfig:
-    """A copy of `cfg` with overrides (a nested dict or a list of `section.key=value`)."""
+def with_overrides(
+    cfg: VirgoConfig, overrides: dict[str, Any] | list[str], *, source: str | None = None
+) -> VirgoConfig:
+    """A copy of `cfg` with overrides (a nested dict or a list of `section.key=value`),
+    validated strictly like a file: `"0.04"` or `true` is not a number, `0` is not a
+    boolean (`config.set` over Zenoh comes through here). `source` names them in errors."""
     data = cfg.model_dump(mode="json")
     if isinstance(overrides, dict):
         data = merge(data, overrides)
-        source = "overrides"
+        source = source or "overrides"
     else:
         apply_overrides(data, overrides)
-        source = "--set " + " ".join(overrides)
+        source = source or "--set " + " ".join(overrides)
     return build_config(data, source=source)
 
 
