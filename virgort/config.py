@@ -523,6 +523,16 @@ def _describe(err: ValidationError, source: str) -> ConfigError:
     return ConfigError(msg, source=source, field=field)
 
 
+def bare_message(exc: ConfigError) -> str:
+    """The message of `exc` without its `source: field: ` prefix (to re-source it)."""
+    text = str(exc)
+    if exc.source:
+        text = text.removeprefix(f"{exc.source}: ")
+    if exc.field:
+        text = text.removeprefix(f"{exc.field}: ")
+    return text
+
+
 def strict_json(data: Any, path: str = "") -> str:
     """`data` as JSON text for strict validation. TOML values JSON has no type for
     (dates, times) are refused here, naming the dotted key."""
@@ -653,7 +663,7 @@ def with_overrides(
 # Writing: the documented TOML that `config/virgo.toml` is generated from
 
 
-def _toml_value(v: Any) -> str:
+def toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (int, float)):
@@ -661,7 +671,7 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, str):
         return json.dumps(v, ensure_ascii=False)
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     raise TypeError(f"cannot write {type(v).__name__} as TOML")
 
 
@@ -683,7 +693,7 @@ def to_toml(cfg: VirgoConfig, *, comments: bool = True) -> str:
             continue
         if comments and fields[name].description:
             lines.append(f"# {fields[name].description}")
-        lines.append(f"{name} = {_toml_value(value)}")
+        lines.append(f"{name} = {toml_value(value)}")
     for name, value in data.items():
         if not isinstance(value, dict):
             continue
@@ -702,5 +712,5 @@ def to_toml(cfg: VirgoConfig, *, comments: bool = True) -> str:
                 continue
             if comments and sub[key].description:
                 lines.append(f"# {sub[key].description}")
-            lines.append(f"{key} = {_toml_value(v)}")
+            lines.append(f"{key} = {toml_value(v)}")
     return "\n".join(lines) + "\n"

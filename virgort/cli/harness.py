@@ -15,12 +15,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from virgort.config import VirgoConfig, load_config
+from pydantic import ValidationError
+
+from virgort.config import (
+    VirgoConfig,
+    describe_error,
+    load_config,
+    parse_override,
+    strict_json,
+    with_overrides,
+)
 from virgort.errors import ConfigError, ScenarioError
 from virgort.runtime.clock import LoopClock, run_virtual
 from virgort.runtime.runtime import Runtime
 from virgort.sim.plant import InProcessPlant, run_world
-from virgort.sim.scenario import Scenario, load_scenario
+from virgort.sim.scenario import Scenario, SimSection, load_scenario
 from virgort.sim.world import SimWorld
 
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "config" / "scenarios"
@@ -115,16 +124,54 @@ def _robot_summary(r: RobotOutcome) -> dict[str, Any]:
     }
 
 
-def scenario_config(
-    scen: Scenario, *, config_file: str | None = None, overrides: list[str] | tuple[str, ...] = ()
-) -> VirgoConfig:
-    """Defaults < --config < the scenario's values and [set] < --set."""
-    base = load_config(config_file)
-    cfg = scen.config(base)
-    if overrides:
-        from virgort.config import with_overrides
+# `--set` keys that belong to the scenario's [sim], not to the config (`virgort scenario`
+# and `batch` apply them to the scenario; elsewhere they are unknown config keys).
+SCENARIO_KEYS = ("sim.duration_s",)
 
+
+def split_overrides(
+    scen: Scenario, overrides: list[str] | tuple[str, ...]
+) -> tuple[Scenario, list[str]]:
+    """Apply the `--set` texts that name a scenario key (`SCENARIO_KEYS`) to `scen`;
+    return it with the other texts, which are config overrides."""
+    rest: list[str] = []
+    sim = scen.sim.model_dump()
+    used: list[str] = []
+    for text in overrides:
+        path, value = parse_override(text)
+        if ".".join(path) in SCENARIO_KEYS:
+            sim[path[1]] = value
+            used.append(text)
+        else:
+            rest.append(text)
+    if not used:
+        return scen, rest
+    source = "--set " + " ".join(used)
+    try:
+        new = SimSection.model_validate_json(strict_json(sim), strict=True)
+    except ConfigError as exc:
+        raise ConfigError(str(exc).removeprefix(f"{exc.field}: "), source=source,
+                          field=f"sim.{exc.field}") from exc
+    except ValidationError as exc:
+        msg, field = describe_error(exc)
+        raise ConfigError(msg, source=source, field=f"sim.{field}") from exc
+    return scen.model_copy(update={"sim": new}), rest
+
+
+def scenario_config(
+    scen: Scenario, *, config_file: str | None = None,
+    overrides: list[str] | tuple[str, ...] = (), base: VirgoConfig | None = None,
+    source: str | None = None,
+) -> VirgoConfig:
+    """Defaults < --config (or `base`) < the scenario's values and [set] < --set (config
+    keys only: see `split_overrides`). The layout is checked against the result (its
+    shell radius); errors name `source` (the scenario file)."""
+    if base is None:
+        base = load_config(config_file)
+    cfg = scen.config(base, source=source)
+    if overrides:
         cfg = with_overrides(cfg, list(overrides))
+    scen.check_layout(cfg, source=source)
     return cfg
 
 
@@ -148,8 +195,6 @@ def run_scenario(
         for plan in plans:
             rcfg = cfg
             if plan.cruise_speed_mps is not None and len(plans) > 1:
-                from virgort.config import with_overrides
-
                 rcfg = with_overrides(cfg, {"controller": {
                     "cruise_speed_mps": plan.cruise_speed_mps}})
             plant = InProcessPlant(world, plan.id, clock, steps_world=False)
@@ -228,11 +273,8 @@ def load_and_run(
     overrides: list[str] | tuple[str, ...] = (),
     progress: Callable[[str], None] | None = None,
 ) -> ScenarioResult:
+    """Load, configure (`scenario_config`; `--set sim.duration_s` shortens the run) and run."""
     scen = load_scenario(path)
-    try:
-        cfg = scenario_config(scen, config_file=config_file, overrides=overrides)
-    except ConfigError as exc:
-        if isinstance(exc, ScenarioError):
-            raise
-        raise ConfigError(str(exc)) from exc
+    scen, rest = split_overrides(scen, overrides)
+    cfg = scenario_config(scen, config_file=config_file, overrides=rest, source=str(path))
     return run_scenario(scen, cfg, progress=progress, name=scen.name or Path(path).stem)

@@ -20,16 +20,19 @@ from virgort.cli.harness import (
     run_scenario,
     scenario_config,
     shipped_scenario,
+    split_overrides,
 )
+from virgort.config import VirgoConfig, load_config
 from virgort.errors import ConfigError
-from virgort.sim.scenario import Scenario, load_scenario, randomize
+from virgort.sim.scenario import Scenario, load_scenario, randomize, reproducible_toml
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "scenario", parents=parents, help="run a scenario file on the virtual clock",
         description="Run the runtime against the simulated plant on a virtual clock. "
-        "Exit 0: target reached with no contact and no tumble; 1: not; 2: bad file.",
+        "Exit 0: target reached with no contact and no tumble; 1: not; 2: bad file. "
+        "--set sim.duration_s=S sets the scenario's run length.",
     )
     p.add_argument("file", help="scenario TOML (see docs/scenarios.md)")
     p.add_argument("--json", action="store_true", help="print the JSON summary on stdout")
@@ -40,14 +43,17 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     b = sub.add_parser(
         "batch", parents=parents, help="repeat a scenario with random obstacle placements",
         description="Repeat a scenario with its obstacles placed at random ahead of the "
-        "robot on its path (inside the frontal sector) and fresh noise; report rates.",
+        "robot on its path (inside the frontal sector) and fresh noise; report rates. "
+        "Walls stay where the file puts them. --set wins over the file, as in `scenario`.",
     )
     b.add_argument("file", help="scenario TOML")
     b.add_argument("--runs", type=int, default=100, help="number of runs (default 100)")
-    b.add_argument("--seed", type=int, default=1, help="seed of the placements")
+    b.add_argument("--seed", type=int, default=1, help="seed of the placements (>= 0)")
     b.add_argument("--jobs", type=int, default=0, help="worker processes (0: one per core)")
     b.add_argument("--json", action="store_true", help="JSON report on stdout")
-    b.add_argument("--failures", metavar="DIR", help="write each failed variant's TOML here")
+    b.add_argument("--failures", metavar="DIR",
+                   help="write each failed variant here as a scenario file, runN.toml, that "
+                   "`virgort scenario` runs again to the same result")
     b.set_defaults(func=_batch)
 
     d = sub.add_parser(
@@ -102,8 +108,6 @@ def _print_table(results: list[ScenarioResult]) -> None:
 
 def _batch_one(job: tuple[dict[str, Any], dict[str, Any], int]) -> dict[str, Any]:
     scen_data, cfg_data, i = job
-    from virgort.config import VirgoConfig
-
     scen = Scenario.model_validate(scen_data)
     cfg = VirgoConfig.model_validate(cfg_data)
     result = run_scenario(scen, cfg, name=f"run{i}")
@@ -121,22 +125,35 @@ def _batch_one(job: tuple[dict[str, Any], dict[str, Any], int]) -> dict[str, Any
 
 
 def _batch(args: argparse.Namespace) -> int:
-    if args.runs < 1:
-        sys.stderr.write("virgort: error: --runs: must be at least 1\n")
+    for flag, value, least, what in (("--runs", args.runs, 1, "at least 1"),
+                                     ("--seed", args.seed, 0, "0 or more"),
+                                     ("--jobs", args.jobs, 0, "0 (one per core) or more")):
+        if value < least:
+            sys.stderr.write(f"virgort: error: {flag}: must be {what}; got {value}\n")
+            return EXIT_USAGE
+    out = Path(args.failures) if args.failures else None
+    if out is not None and out.exists() and not out.is_dir():
+        sys.stderr.write(f"virgort: error: --failures: {out} is not a directory\n")
         return EXIT_USAGE
     try:
         base = load_scenario(args.file)
-        cfg = scenario_config(base, config_file=args.config, overrides=args.overrides)
+        base, rest = split_overrides(base, args.overrides)
+        file_cfg = load_config(args.config)
+        cfg = scenario_config(base, base=file_cfg, overrides=rest, source=args.file)
+        rng = np.random.default_rng(args.seed)
+        jobs = []
+        variants: list[tuple[Scenario, VirgoConfig]] = []
+        for i in range(args.runs):
+            variant = randomize(base, rng, sector_deg=cfg.detector.frontal_sector_deg,
+                                shell_radius_m=cfg.robot.shell_radius_m)
+            # The same load order as `virgort scenario`: --set wins over the file.
+            vcfg = scenario_config(variant, base=file_cfg, overrides=rest,
+                                   source=f"{args.file} (run {i})")
+            variants.append((variant, vcfg))
+            jobs.append((variant.model_dump(mode="json"), vcfg.model_dump(mode="json"), i))
     except ConfigError as exc:
         sys.stderr.write(f"virgort: error: {exc}\n")
         return EXIT_USAGE
-    rng = np.random.default_rng(args.seed)
-    jobs = []
-    for i in range(args.runs):
-        variant = randomize(base, rng, sector_deg=cfg.detector.frontal_sector_deg,
-                            shell_radius_m=cfg.robot.shell_radius_m)
-        vcfg = variant.config(cfg)
-        jobs.append((variant.model_dump(mode="json"), vcfg.model_dump(mode="json"), i))
     workers = args.jobs or min(len(jobs), os.cpu_count() or 1)
     rows: list[dict[str, Any]] = []
     if workers > 1:
@@ -166,11 +183,25 @@ def _batch(args: argparse.Namespace) -> int:
         "wall_time_s": round(sum(r["wall_time_s"] for r in rows), 2),
         "failures": [r for r in rows if not r["success"]],
     }
-    if args.failures and report["failures"]:
-        out = Path(args.failures)
-        out.mkdir(parents=True, exist_ok=True)
-        for r in report["failures"]:
-            (out / f"run{r['run']}.json").write_text(str(r))
+    if out is not None and report["failures"]:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            for r in report["failures"]:
+                variant, vcfg = variants[r["run"]]
+                path = out / f"run{r['run']}.toml"
+                what = ("tumbled" if r["tumbled"] else f"{r['contacts']} contact(s)"
+                        if r["contacts"] else "target not reached")
+                text = reproducible_toml(variant, vcfg, comments=[
+                    f"virgort batch {args.file} --seed {args.seed}: run {r['run']} failed "
+                    f"({what}, contacts {r['contacts']}, tumbled {str(r['tumbled']).lower()}).",
+                    "The effective config is in [set]; run it again with",
+                    f"  virgort scenario {path}",
+                ])
+                path.write_text(text, encoding="utf-8")
+        except OSError as exc:
+            sys.stderr.write(f"virgort: error: --failures: cannot write to {out}: "
+                             f"{exc.strerror or exc}\n")
+            return EXIT_USAGE
     if args.json:
         print_json(report)
     else:

@@ -6,16 +6,27 @@ makes fresh, reachable variants for batch runs. Format: docs/scenarios.md.
 from __future__ import annotations
 
 import itertools
+import json
 import math
+import tomllib
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from virgort.config import VirgoConfig, read_toml, with_overrides
+from virgort.config import (
+    VirgoConfig,
+    bare_message,
+    describe_error,
+    read_toml,
+    strict_json,
+    toml_value,
+    with_overrides,
+)
 from virgort.errors import ConfigError, ScenarioError
-from virgort.sim.world import Box, Obstacle, SimWorld, Wall
+from virgort.sim.world import Box, Obstacle, SimWorld, Wall, nearest_point
 
 
 class _Model(BaseModel):
@@ -71,7 +82,9 @@ class ObstacleSpec(_Model):
 class SimSection(_Model):
     """Sim settings for this scenario."""
 
-    seed: int | None = Field(None, description="Noise seed (sim.seed); omitted: config's.")
+    seed: int | None = Field(
+        None, ge=0, le=2**63 - 1, description="Noise seed (sim.seed, ≥ 0); omitted: config's."
+    )
     duration_s: float = Field(60.0, gt=0, le=86400, description="Run length, s.")
     mag_noise_ut: float | None = Field(None, ge=0, description="sim.mag_noise_ut, µT.")
 
@@ -115,8 +128,11 @@ class Scenario(_Model):
         return [RobotEntry(id=default_id, waypoints=self.waypoints,
                            **self.robot.model_dump())]
 
-    def config(self, base: VirgoConfig) -> VirgoConfig:
-        """`base` with this scenario's [sim] and [robot] values, then its [set] overrides."""
+    def config(self, base: VirgoConfig, *, source: str | None = None) -> VirgoConfig:
+        """`base` with this scenario's [sim] and [robot] values, then its [set] overrides.
+        Errors are ScenarioErrors naming `source` (default: the scenario's name) and the
+        scenario's own key (`robot.cruise_speed_mps`, `set.detector.threshold_ut`)."""
+        source = source or self.name or "scenario"
         data: dict[str, Any] = {"sim": {}}
         if self.sim.seed is not None:
             data["sim"]["seed"] = self.sim.seed
@@ -125,14 +141,70 @@ class Scenario(_Model):
         cruise = self.plans()[0].cruise_speed_mps
         if cruise is not None:
             data["controller"] = {"cruise_speed_mps": cruise}
-        cfg = with_overrides(base, data)
+        try:
+            cfg = with_overrides(base, data)
+        except ConfigError as exc:
+            own = {"controller.cruise_speed_mps": ("robots.0" if self.robots else "robot")
+                   + ".cruise_speed_mps"}
+            raise ScenarioError(bare_message(exc), source=source,
+                                field=own.get(exc.field or "", exc.field)) from exc
         if not self.overrides:
             return cfg
         try:
             return with_overrides(cfg, _nest(self.overrides))
         except ConfigError as exc:
-            raise ScenarioError(str(exc), source=self.name or "scenario",
+            raise ScenarioError(bare_message(exc), source=source,
                                 field=f"set.{exc.field}" if exc.field else "set") from exc
+
+    def check_layout(self, cfg: VirgoConfig, *, source: str | None = None) -> None:
+        """Refuse a layout that can only fail: a robot starting in (or within its shell
+        radius of) an obstacle or another robot, a waypoint no shell can get to, a robot
+        id that is a parked robot's. `cfg` gives the shell radius and the single robot's id.
+        """
+        src = source or self.name or "scenario"
+        r = cfg.robot.shell_radius_m
+        multi = bool(self.robots)
+        plans = self.plans(cfg.robot_id)
+        parked = [f"parked{i}" for i in range(sum(ob.kind == "robot" for ob in self.obstacles))]
+        for i, plan in enumerate(plans):
+            if plan.id in parked:
+                raise ScenarioError(
+                    f"robot id {plan.id!r} is taken: obstacles of kind \"robot\" are named "
+                    f"{', '.join(parked)}", source=src,
+                    field=f"robots.{i}.id" if multi else "robot_id")
+        for i, plan in enumerate(plans):
+            where = f"robots.{i}" if multi else "robot"
+            self._clear(plan.x_m, plan.y_m, r, src, where, "the start", "")
+            wpre = f"robots.{i}.waypoints" if multi else "waypoints"
+            for j, w in enumerate(plan.waypoints):
+                self._clear(w.x_m, w.y_m, r, src, f"{wpre}.{j}", "the waypoint",
+                            "; the robot cannot get there without contact")
+            for k, other in enumerate(plans[:i]):
+                gap = math.hypot(plan.x_m - other.x_m, plan.y_m - other.y_m)
+                if gap < 2 * r:
+                    raise ScenarioError(
+                        f"starts {gap * 100:.1f} cm from robots.{k} ({other.id!r}), closer than "
+                        f"two shell radii ({2 * r * 100:.1f} cm): they start inside each other",
+                        source=src, field=where)
+
+    def _clear(self, x: float, y: float, r: float, src: str, field: str, what: str,
+               tail: str) -> None:
+        for k, ob in enumerate(self.obstacles):
+            if ob.kind == "robot":
+                gap = math.hypot(x - ob.x_m, y - ob.y_m) - r
+            elif ob.kind == "box":
+                gap = nearest_point(Box(ob.x_m, ob.y_m, ob.size_m, math.radians(ob.yaw_deg)),
+                                    x, y)[2]
+            else:
+                gap = nearest_point(Wall(ob.x_m, ob.y_m, math.radians(ob.yaw_deg),
+                                         ob.length_m), x, y)[2]
+            if gap < r:
+                kind = ("an infinite wall" if ob.kind == "wall" and ob.length_m is None
+                        else f"a {ob.kind}")
+                place = "inside" if gap < 0 else f"{gap * 100:.1f} cm from"
+                raise ScenarioError(
+                    f"{what} ({x:g}, {y:g}) is {place} obstacles.{k} ({kind}), closer than "
+                    f"the shell radius ({r * 100:.1f} cm){tail}", source=src, field=field)
 
     def world_obstacles(self) -> list[Obstacle]:
         out: list[Obstacle] = []
@@ -156,37 +228,44 @@ class Scenario(_Model):
 
 
 def _nest(flat: dict[str, Any]) -> dict[str, Any]:
-    """{"detector.threshold_ut": 30} (or already nested tables) → nested dicts."""
+    """{"detector.threshold_ut": 30} (or already nested tables) → nested dicts. A key
+    given both as a value and as a table (`detector = 5` and `"detector.x" = 1`) is a
+    ConfigError naming it, in either order."""
     out: dict[str, Any] = {}
     for key, value in flat.items():
         if isinstance(value, dict):
             value = _nest(value)
         parts = key.split(".")
         node = out
-        for p in parts[:-1]:
+        for n, p in enumerate(parts[:-1]):
             node = node.setdefault(p, {})
-        if isinstance(value, dict) and isinstance(node.get(parts[-1]), dict):
-            node[parts[-1]].update(value)
+            if not isinstance(node, dict):
+                raise ConfigError(f"given as a value and as a section (with {key!r})",
+                                  field=".".join(parts[:n + 1]))
+        last = node.get(parts[-1])
+        if isinstance(value, dict) and isinstance(last, dict):
+            last.update(value)
+        elif parts[-1] in node and (isinstance(value, dict) or isinstance(last, dict)):
+            raise ConfigError(f"given as a value and as a section (with {key!r})", field=key)
         else:
             node[parts[-1]] = value
     return out
 
 
 def _describe(err: ValidationError) -> tuple[str, str | None]:
-    first = err.errors()[0]
-    loc = [str(p) for p in first["loc"]]
-    if loc and loc[0] == "overrides":
-        loc[0] = "set"
-    field = ".".join(loc) or None
-    more = len(err.errors()) - 1
-    msg = first["msg"] + (f" (and {more} more)" if more else "")
+    msg, field = describe_error(err)
+    if field == "overrides" or (field or "").startswith("overrides."):
+        field = "set" + field.removeprefix("overrides")  # type: ignore[union-attr]
     return msg, field
 
 
 def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenario:
-    """Validate a scenario dict; errors name `source` and the dotted field."""
+    """Validate a scenario dict strictly (as config files: `"0.3"` is not a number);
+    errors name `source` and the dotted field."""
     try:
-        scen = Scenario.model_validate(data)
+        scen = Scenario.model_validate_json(strict_json(data), strict=True)
+    except ConfigError as exc:
+        raise ScenarioError(bare_message(exc), source=source, field=exc.field) from exc
     except ValidationError as exc:
         msg, field = _describe(exc)
         raise ScenarioError(msg, source=source, field=field) from exc
@@ -196,18 +275,96 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
 
 
 def load_scenario(path: str | Path, base: VirgoConfig | None = None) -> Scenario:
-    """Read and validate a scenario file. With `base`, its [set] overrides are checked too."""
+    """Read and validate a scenario file: its keys, its [sim]/[robot]/[set] over `base`
+    (default: the built-in config), and its layout (`Scenario.check_layout`)."""
     p = Path(path)
     try:
         data = read_toml(p)
     except ConfigError as exc:
-        raise ScenarioError(str(exc).removeprefix(f"{p}: "), source=str(p)) from exc
+        raise ScenarioError(bare_message(exc), source=str(p)) from exc
     scen = parse_scenario(data, source=str(p))
     try:
-        scen.config(base or VirgoConfig())
+        cfg = scen.config(base or VirgoConfig())
     except ScenarioError as exc:
-        raise ScenarioError(str(exc).split(": ", 2)[-1], source=str(p), field=exc.field) from exc
+        raise ScenarioError(bare_message(exc), source=str(p), field=exc.field) from exc
+    scen.check_layout(cfg, source=str(p))
     return scen
+
+
+# ---------------------------------------------------------------------------
+# Writing a scenario back as TOML (for `virgort batch --failures`)
+
+
+def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def scenario_to_toml(scen: Scenario, *, comments: Sequence[str] = ()) -> str:
+    """`scen` as a scenario file that `load_scenario` reads back to an equal Scenario
+    (checked here: a value this small writer cannot express is an error, not a wrong
+    file). Unset optional keys are left out; [set] keys are written quoted and dotted."""
+    lines = [f"# {c}" for c in comments]
+    if scen.name:
+        lines.append(f"name = {toml_value(scen.name)}")
+    if scen.description:
+        lines.append(f"description = {toml_value(scen.description)}")
+
+    def table(header: str, values: dict[str, Any]) -> None:
+        lines.extend(["", header])
+        for k, v in values.items():
+            if v is not None:
+                lines.append(f"{k} = {toml_value(v)}")
+
+    if scen.robots:
+        for r in scen.robots:
+            d = r.model_dump()
+            wps = d.pop("waypoints")
+            table("[[robots]]", d)
+            lines.append("waypoints = [" + ", ".join(
+                f"{{ x_m = {toml_value(w['x_m'])}, y_m = {toml_value(w['y_m'])} }}"
+                for w in wps) + "]")
+    else:
+        table("[robot]", scen.robot.model_dump())
+        for w in scen.waypoints:
+            table("[[waypoints]]", w.model_dump())
+    for ob in scen.obstacles:
+        table("[[obstacles]]", ob.model_dump())
+    table("[sim]", scen.sim.model_dump())
+    if scen.overrides:
+        lines.extend(["", "[set]"])
+        for k, v in _flat(scen.overrides).items():
+            lines.append(f"{json.dumps(k)} = {toml_value(v)}")
+    text = "\n".join(lines) + "\n"
+    back = parse_scenario(tomllib.loads(text), source=scen.name or "scenario")
+    if back.model_dump() != scen.model_dump():
+        raise ScenarioError("cannot be written as TOML faithfully", source=scen.name or None)
+    return text
+
+
+def reproducible_toml(scen: Scenario, cfg: VirgoConfig, *,
+                      comments: Sequence[str] = ()) -> str:
+    """A scenario file that runs `scen` with exactly `cfg` from the built-in defaults:
+    every key where `cfg` differs from them goes into [set] (so a `--config` file,
+    the scenario's own [set] and `--set` are all kept), its noise seed into [sim]."""
+    ours = _flat(cfg.model_dump(mode="json"))
+    defaults = _flat(VirgoConfig().model_dump(mode="json"))
+    # The cruise speed always: [robot] would set it otherwise, even to a non-default.
+    sets = {k: v for k, v in ours.items() if v is not None and k != "sim.seed"
+            and (v != defaults.get(k) or k == "controller.cruise_speed_mps")}
+    sim = scen.sim.model_copy(update={"seed": cfg.sim.seed, "mag_noise_ut": None})
+    out = scen.model_copy(update={"overrides": sets, "sim": sim})
+    text = scenario_to_toml(out, comments=comments)
+    if parse_scenario(tomllib.loads(text)).config(VirgoConfig()) != cfg:
+        raise ScenarioError("the written file would not give the same config",
+                            source=scen.name or None)
+    return text
 
 
 # ---------------------------------------------------------------------------
@@ -231,16 +388,16 @@ def randomize(
     shell_radius_m: float = 0.03,
     tries: int = 200,
 ) -> Scenario:
-    """A variant of `scenario` with its boxes / finite walls / parked robots placed at
-    random on the first robot's path, and a fresh noise seed.
+    """A variant of `scenario` with its boxes and parked robots placed at random on the
+    first robot's path, and a fresh noise seed. Walls (finite or not) stay where they are.
 
     Each obstacle sits on a leg of the path, its centre off the leg by at most half its
     width plus a shell radius (so the robot really meets it), and at a bearing within
     ±`sector_deg` when the robot's centre is `detect_range_m` from its surface. It stays
     `start_clear_m` from the start and `goal_clear_m` from every waypoint, and leaves room
-    for a robot (two diameters) between any two obstacles, so the goal stays reachable.
-    Infinite walls are kept where they are. `count` obstacles (default: as many as the
-    scenario has that can move, at least one box).
+    for a robot (two diameters) between any two obstacles, walls included, so the goal
+    stays reachable. `count` obstacles (default: as many as the scenario has that can
+    move, at least one box).
     """
     plan = scenario.plans()[0]
     legs = [leg for leg in _legs(plan) if math.hypot(leg[2] - leg[0], leg[3] - leg[1]) > 1e-6]
@@ -248,7 +405,8 @@ def randomize(
         raise ScenarioError("the path has no length (every waypoint is the start): "
                             "nothing to place obstacles on", source=scenario.name or "scenario",
                             field="waypoints")
-    fixed = [ob for ob in scenario.obstacles if ob.kind == "wall" and ob.length_m is None]
+    fixed = [ob for ob in scenario.obstacles if ob.kind == "wall"]
+    walls = [Wall(ob.x_m, ob.y_m, math.radians(ob.yaw_deg), ob.length_m) for ob in fixed]
     movable = [ob for ob in scenario.obstacles if ob not in fixed]
     if count is not None:
         movable = [movable[i % len(movable)] if movable else ObstacleSpec(kind="box", x_m=0,
@@ -274,16 +432,14 @@ def randomize(
                 rng.uniform(-180.0, 180.0))
             cand = template.model_copy(update={"x_m": float(cx), "y_m": float(cy),
                                                "yaw_deg": yaw_deg})
-            if template.kind == "wall":
-                # A finite wall across the leg, never along it.
-                cand = cand.model_copy(update={
-                    "yaw_deg": math.degrees(math.atan2(uy, ux)) + float(rng.uniform(45, 135))})
             if math.hypot(cx - plan.x_m, cy - plan.y_m) < bound + start_clear_m:
                 continue
             if any(math.hypot(cx - gx, cy - gy) < bound + goal_clear_m for gx, gy in goals):
                 continue
             if any(math.hypot(cx - o.x_m, cy - o.y_m) < bound + ob_r + 4 * shell_radius_m
                    for o, ob_r in placed):
+                continue
+            if any(nearest_point(w, cx, cy)[2] < bound + 4 * shell_radius_m for w in walls):
                 continue
             # Bearing when the robot, coming along the leg, first gets detect_range_m close.
             back = s - (half_w + detect_range_m + shell_radius_m)
