@@ -1,4 +1,5 @@
-"""`virgort config show|check` — the effective config, and validation of a file."""
+"""`virgort config show|check` — the effective config, and validation of a config or
+scenario file."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import argparse
 import sys
 
 from virgort.cli.common import EXIT_OK, EXIT_USAGE, config_from_args, print_json
-from virgort.config import load_config, to_toml
+from virgort.config import load_config, read_toml, to_toml
 from virgort.errors import ConfigError
 
 
@@ -17,8 +18,13 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     show.add_argument("--json", action="store_true", help="JSON instead of documented TOML")
     show.add_argument("--no-comments", action="store_true", help="TOML without comments")
     show.set_defaults(func=_show)
-    check = csub.add_parser("check", parents=parents, help="validate a config file")
-    check.add_argument("file", help="TOML config file to validate")
+    check = csub.add_parser(
+        "check", parents=parents, help="validate a config or scenario file",
+        description="Validate FILE as the commands would, without running anything. A file "
+        "with [[waypoints]], [[robots]] or [[obstacles]] is a scenario: it is checked over "
+        "the effective config (--config, its [set], --set), layout included.",
+    )
+    check.add_argument("file", help="TOML config or scenario file to validate")
     check.set_defaults(func=_check)
 
 
@@ -31,11 +37,25 @@ def _show(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+SCENARIO_TABLES = ("waypoints", "robots", "obstacles")
+
+
 def _check(args: argparse.Namespace) -> int:
     try:
-        load_config(args.file, args.overrides)
+        data = read_toml(args.file)
+        if any(k in data for k in SCENARIO_TABLES):
+            from virgort.cli.harness import scenario_config, split_overrides
+            from virgort.sim.scenario import load_scenario
+
+            base = load_config(args.config)
+            scen, rest = split_overrides(load_scenario(args.file, base), args.overrides)
+            scenario_config(scen, base=base, overrides=rest, source=args.file)
+            kind = "scenario"
+        else:
+            load_config(args.file, args.overrides)
+            kind = "config"
     except ConfigError as exc:
         sys.stderr.write(f"invalid: {exc}\n")
         return EXIT_USAGE
-    sys.stdout.write(f"{args.file}: ok\n")
+    sys.stdout.write(f"{args.file}: ok ({kind})\n")
     return EXIT_OK
