@@ -170,18 +170,19 @@ def test_scenario_world_has_its_obstacles_and_start(tmp_path):
     reach the firmware's world, and the obstacle shows in the magnetometer."""
     f = tmp_path / "s.toml"
     f.write_text(
-        '[robot]\nx_m = 0.35\ny_m = -0.05\nheading_deg = 0.0\n'
+        '[robot]\nx_m = 0.329\ny_m = -0.05\nheading_deg = 0.0\n'
         '[[waypoints]]\nx_m = 0.8\ny_m = 0.0\n'
         '[[obstacles]]\nkind = "box"\nx_m = 0.4\ny_m = -0.05\nsize_m = 0.08\n'
         '[sim]\nmag_noise_ut = 0.0\n[set]\n"serial.odom_hz" = 25.0\n')
     cfg, robot = make_robot(VirgoConfig(), f)
     assert cfg.serial.odom_hz == 25.0
-    assert robot.pose()[:3] == pytest.approx((0.35, -0.05, 0.0))
+    assert robot.pose()[:3] == pytest.approx((0.329, -0.05, 0.0))
     assert len(robot.world.obstacles) == 1
     _, far = make_robot(VirgoConfig(), None)
     near_b = np.array(robot.mag_body())
     far_b = np.array(far.mag_body())
-    # 1 cm from the cube's face the distortion is hundreds of µT, the noise ~3 µT.
+    # 3.1 cm from the cube's face (just clear of the shell, which a scenario requires)
+    # the distortion is well over 100 µT, the noise ~3 µT.
     assert np.linalg.norm(near_b - far_b) > 100e-6
 
 
