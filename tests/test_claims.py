@@ -386,3 +386,60 @@ def test_stale_controller_output_stops_the_robot_and_the_mission_resumes() -> No
     assert rt.mission_state == "reached" and robot.contacts == 0
     print(f"\nstale controller at {stall[0]} s: stop commanded at {t_stop:.2f} s, safe stop "
           f"{safe[0]['t_s']} s, recovered {rec[0]['t_s']} s, moving again {moving_again:.2f} s")
+
+
+# --------------------------------------------------------------------------- ±90° sector
+
+
+SECTOR_SEED, SECTOR_RUNS = 7, 6  # run 3 of seed 7 is a grazing box that ±60° misses
+
+
+def _sector_batch(sector_deg: float) -> list:
+    """The batch's own placements (as `virgort batch paper_right.toml --seed 7` makes
+    them with the default ±90° sector), each run with the detector's frontal sector at
+    `sector_deg`: the same boxes for both sectors."""
+    import numpy as np
+
+    from virgort.cli.harness import run_scenario, scenario_config
+    from virgort.sim.scenario import load_scenario, randomize
+
+    base = load_scenario(ROOT / "config" / "scenarios" / "paper_right.toml")
+    cfg = scenario_config(base)
+    rng = np.random.default_rng(SECTOR_SEED)
+    results = []
+    for i in range(SECTOR_RUNS):
+        variant = randomize(base, rng, sector_deg=90.0, shell_radius_m=cfg.robot.shell_radius_m)
+        vcfg = with_overrides(variant.config(cfg), [f"detector.frontal_sector_deg={sector_deg}"])
+        results.append(run_scenario(variant, vcfg, name=f"run{i}"))
+    return results
+
+
+@pytest.mark.slow
+def test_frontal_sector_90_avoids_the_boxes_that_60_side_swipes() -> None:
+    """README: with ±90° every random placement is avoided, with ±60° a box met at a
+    grazing angle is side-swiped. On a fixed set of the batch's placements: ±90° (the
+    default) succeeds in every run with no contact; the same boxes with ±60° do not."""
+    assert VirgoConfig().detector.frontal_sector_deg == 90.0
+    wide = _sector_batch(90.0)
+    summaries = [r.summary() for r in wide]
+    success_rate = sum(r.success for r in wide) / len(wide)
+    contact_rate = sum(s["contacts"] > 0 for s in summaries) / len(wide)
+    assert success_rate == 1.0 and contact_rate == 0.0, summaries
+    assert all(s["avoidance_events"] for s in summaries)  # every box was met and avoided
+    narrow = _sector_batch(60.0)
+    assert sum(r.success for r in narrow) < len(narrow), "±60° should side-swipe one"
+    assert any(r.summary()["contacts"] > 0 for r in narrow)
+
+
+# --------------------------------------------------------------------------- detector
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("noise_ut", [3.0, 10.0])
+def test_detector_no_false_alarm_on_the_documented_patrols(noise_ut: float) -> None:
+    """docs/detector.md: no false alarm in 10-minute obstacle-free patrols with turns,
+    seeds 1–5, at 3 and 10 µT noise (the figures `_figures()` prints)."""
+    from tests.test_detector import default_detector, run_patrol
+
+    alarms = {seed: run_patrol(default_detector(), seed, 10.0, noise_ut) for seed in range(1, 6)}
+    assert alarms == dict.fromkeys(range(1, 6), 0), alarms
