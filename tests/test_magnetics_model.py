@@ -49,9 +49,11 @@ def test_table1_geometry(name: str, L_in: float, H_in: float, gamma: float) -> N
 
 
 def test_magpylib_cross_check() -> None:
-    """prism_field agrees with magpylib's Cuboid to 1e-6 relative outside the magnet,
-    for a rotated, off-centre prism with a magnetisation that has all three components."""
-    magpylib = pytest.importorskip("magpylib")
+    """prism_field agrees with magpylib's Cuboid to 1e-10 relative outside the magnet
+    (README: "~1e-11"; measured 4.3e-12), for a rotated, off-centre prism with a
+    magnetisation that has all three components. magpylib is a declared test
+    dependency: its absence is a failure, not a skip."""
+    import magpylib
     from scipy.spatial.transform import Rotation
 
     rng = np.random.default_rng(7)
@@ -69,7 +71,7 @@ def test_magpylib_cross_check() -> None:
     ours = prism_field(pts, centre, dims, pol, rot)
     err = np.linalg.norm(ours - ref, axis=1) / np.linalg.norm(ref, axis=1)
     assert len(pts) > 2500
-    assert err.max() < 1e-6
+    assert err.max() < 1e-10, err.max()
 
 
 @pytest.mark.parametrize(
