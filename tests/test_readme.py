@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import os
 import re
+import shutil
+import subprocess
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -28,6 +33,85 @@ def test_ci_runs_the_readme_test_command_verbatim() -> None:
     """.ci/run runs exactly the README's test command."""
     ci = (ROOT / ".ci" / "run").read_text()
     assert f"TEST_CMD='{_quick_start()[1]}'" in ci
+
+
+# Stubs for `.ci/run` in a scratch copy of the repository: `python3 -m venv` makes a
+# "venv" whose activate puts fake `pip` and `python` first on PATH; every call is logged,
+# and the fake pytest prints STUB_SUMMARY and exits with STUB_RC.
+_STUB_PYTHON3 = """#!/bin/sh
+echo "python3 $*" >> "$STUB_LOG"
+if [ "$1" = "-m" ] && [ "$2" = "venv" ]; then
+  for d; do :; done
+  mkdir -p "$d/bin"
+  echo 'PATH="$STUB_BIN:$PATH"; export PATH' > "$d/bin/activate"
+fi
+"""
+_STUB_PIP = """#!/bin/sh
+echo "pip $*" >> "$STUB_LOG"
+"""
+_STUB_PYTHON = """#!/bin/sh
+echo "python $*" >> "$STUB_LOG"
+if [ "$1" = "-m" ] && [ "$2" = "pytest" ]; then
+  echo "$STUB_SUMMARY"
+  exit "$STUB_RC"
+fi
+"""
+
+
+def _run_ci_with_stub(tmp_path: Path, rc: int, summary: str) -> tuple[int, list[str], str]:
+    repo = tmp_path / "repo"
+    (repo / ".ci").mkdir(parents=True)
+    for name in ("run", "min-tests"):
+        shutil.copy2(ROOT / ".ci" / name, repo / ".ci" / name)
+    stubs, venv_bin = tmp_path / "stubs", tmp_path / "venv-bin"
+    stubs.mkdir()
+    venv_bin.mkdir()
+    for where, name, text in ((stubs, "python3", _STUB_PYTHON3), (venv_bin, "pip", _STUB_PIP),
+                              (venv_bin, "python", _STUB_PYTHON)):
+        (where / name).write_text(text)
+        (where / name).chmod(0o755)
+    log = tmp_path / "calls.log"
+    env = {**os.environ, "PATH": f"{stubs}:{os.environ['PATH']}", "STUB_LOG": str(log),
+           "STUB_BIN": str(venv_bin), "STUB_RC": str(rc), "STUB_SUMMARY": summary}
+    res = subprocess.run(["bash", str(repo / ".ci" / "run")], env=env, capture_output=True,
+                         text=True, timeout=60)
+    return res.returncode, log.read_text().splitlines(), res.stdout + res.stderr
+
+
+def _floor() -> int:
+    return int((ROOT / ".ci" / "min-tests").read_text().strip())
+
+
+def test_ci_floor_is_kept_in_the_repository() -> None:
+    """.ci/min-tests holds the floor: a number somewhat below today's test count."""
+    assert 400 <= _floor() <= 600
+
+
+@pytest.mark.parametrize(
+    ("rc", "summary", "ok"),
+    [
+        (0, f"{_floor() + 30} passed, 2 skipped in 200.00s", True),
+        (1, f"3 failed, {_floor() + 30} passed in 200.00s", False),   # a failing test
+        (2, "1 error in 2.00s", False),                               # a collection error
+        (5, "no tests ran in 0.01s", False),                          # nothing collected
+        (0, "12 passed in 1.00s", False),                             # below the floor
+        (0, f"{_floor() - 1} passed in 1.00s", False),                # just below it
+        (0, "", False),                                               # no summary at all
+    ],
+)
+def test_ci_runs_the_readme_command_and_propagates_failure(tmp_path, rc, summary, ok) -> None:
+    """`.ci/run` (against stub pip/python) makes its venv with --clear, runs the README's
+    Quick start test command (the install, then pytest), and exits non-zero when the
+    tests fail, when none were collected and when fewer than the floor passed."""
+    code, calls, out = _run_ci_with_stub(tmp_path, rc, summary)
+    assert (code == 0) is ok, (code, out)
+    assert calls[0].startswith("python3 -m venv --clear "), calls
+    # The README's command: `pip install -q -e ".[test]" && python -m pytest -q`, run.
+    cmd = _quick_start()[1]
+    assert cmd == 'pip install -q -e ".[test]" && python -m pytest -q'
+    assert "pip install -q -e .[test]" in calls
+    assert calls[-1] == "python -m pytest -q", calls
+    assert calls.index("pip install -q -e .[test]") < len(calls) - 1
 
 
 def test_linked_docs_exist() -> None:
