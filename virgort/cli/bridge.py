@@ -11,9 +11,12 @@ import asyncio
 import contextlib
 import logging
 import signal
+import sys
 
-from virgort.cli.common import EXIT_OK, EXIT_USAGE, config_from_args
+from virgort.cli.common import EXIT_OK, EXIT_USAGE, config_from_args, ranged
+from virgort.config import with_overrides
 from virgort.errors import TransportError
+from virgort.serial.link import BAUD_MAX, BAUD_MIN
 
 log = logging.getLogger(__name__)
 
@@ -25,9 +28,16 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                        description=__doc__)
     p.add_argument("--robot", metavar="ID", help="robot id (default: config robot_id)")
     p.add_argument("--serial", metavar="PORT", help="serial device (default: serial.port)")
-    p.add_argument("--baud", type=int, help="baud rate (default: serial.baud)")
+    p.add_argument("--baud", type=ranged(int, BAUD_MIN, BAUD_MAX), metavar="BIT/S",
+                   help="baud rate (default: serial.baud)")
     add_session_args(p)
     p.set_defaults(func=run)
+
+
+def _say(msg: str) -> None:
+    """Start-up and port state for the operator's console, at any log level."""
+    sys.stderr.write(f"virgort bridge: {msg}\n")
+    sys.stderr.flush()
 
 
 async def _serve(cfg, robot_id: str, port: str, baud: int, zc) -> int:
@@ -42,10 +52,17 @@ async def _serve(cfg, robot_id: str, port: str, baud: int, zc) -> int:
         loop.add_signal_handler(sig, stop.set)
     session = await asyncio.to_thread(open_session, zc)
     with session, PlantServer(session, robot_id) as server:
-        link = SerialLink(port, baud, reconnect_s=cfg.serial.reconnect_s)
+        def on_state(up: bool) -> None:
+            if up:
+                _say(f"serial {port} open")
+            elif not stop.is_set():
+                _say(f"serial {port} closed; reopening every {cfg.serial.reconnect_s:g} s")
+
+        link = SerialLink(port, baud, reconnect_s=cfg.serial.reconnect_s, on_state=on_state)
         bridge = SerialBridge(cfg, link, server)
         server.on_wheels(bridge.on_wheels, loop=loop)
         task = asyncio.create_task(bridge.run(), name="bridge")
+        _say(f"robot {robot_id} up, serial {port} at {baud} baud")
         waiter = asyncio.create_task(stop.wait(), name="stop-signal")
         done, _ = await asyncio.wait({task, waiter}, return_when=asyncio.FIRST_COMPLETED)
         await bridge.stop_wheels()
@@ -67,7 +84,9 @@ def run(args: argparse.Namespace) -> int:
     if not port:
         log.error("no serial port: give --serial PORT or set serial.port")
         return EXIT_USAGE
+    if args.robot is not None:  # validated as run and cmd do: robot_id is a config key
+        cfg = with_overrides(cfg, {"robot_id": args.robot})
     baud = args.baud or cfg.serial.baud
-    robot_id = args.robot or cfg.robot_id
+    robot_id = cfg.robot_id
     zc = zenoh_config_from_args(cfg.zenoh, args)
     return asyncio.run(_serve(cfg, robot_id, port, baud, zc))

@@ -5,14 +5,68 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
-from typing import Any
+from collections.abc import Callable
+from typing import Any, NoReturn
 
 from virgort.config import VirgoConfig, load_config
 
 EXIT_OK = 0
 EXIT_FAIL = 1
 EXIT_USAGE = 2
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with the project's one error line, `PROG: error: --flag: what is wrong`,
+    and exit 2 (argparse's own prints the whole usage first and says `argument --flag`).
+    `--help` still shows the usage."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message.removeprefix('argument ')}\n")
+
+
+def _bound(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool) -> str:
+    def num(x: float) -> str:
+        return str(x) if isinstance(x, int) else f"{x:g}"
+
+    if lo is not None and hi is not None:
+        return f"in {'(' if lo_open else '['}{num(lo)}, {num(hi)}{')' if hi_open else ']'}"
+    if lo is not None:
+        return f"{'>' if lo_open else '≥'} {num(lo)}"
+    if hi is not None:
+        return f"{'<' if hi_open else '≤'} {num(hi)}"
+    return ""
+
+
+def ranged(kind: type = float, lo: float | None = None, hi: float | None = None, *,
+           lo_open: bool = False, hi_open: bool = False) -> Callable[[str], Any]:
+    """An argparse `type=` that parses an int or a finite float and range-checks it, so
+    that `--duration -1` reads `--duration: must be a finite number ≥ 0 (got -1)`.
+
+    `lo`/`hi` are inclusive unless `lo_open`/`hi_open`; None means unbounded. NaN and
+    ±inf are never accepted.
+    """
+    what = "an integer" if kind is int else "a finite number"
+    bound = _bound(lo, hi, lo_open, hi_open)
+    expect = f"must be {what}" + (f" {bound}" if bound else "")
+
+    def parse(text: str) -> Any:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{expect} (got {text!r})") from None
+        ok = math.isfinite(value)
+        if ok and lo is not None:
+            ok = value > lo if lo_open else value >= lo
+        if ok and hi is not None:
+            ok = value < hi if hi_open else value <= hi
+        if not ok:
+            raise argparse.ArgumentTypeError(f"{expect} (got {text})")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in some messages
+    return parse
 
 
 def common_parser() -> argparse.ArgumentParser:

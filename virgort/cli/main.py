@@ -11,7 +11,7 @@ import importlib
 import sys
 
 from virgort import __version__
-from virgort.cli.common import EXIT_USAGE, common_parser, setup_logging
+from virgort.cli.common import EXIT_USAGE, ArgumentParser, common_parser, setup_logging
 from virgort.errors import VirgortError
 
 # Modules that register subcommands, in help order.
@@ -25,7 +25,7 @@ SUBCOMMAND_MODULES = [
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="virgort",
         description="Runtime for VIRGO miniature spherical robots: magnetic obstacle "
         "detection and stop-turn-go avoidance.",

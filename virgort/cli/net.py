@@ -16,7 +16,7 @@ import sys
 import time
 from typing import Any
 
-from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, config_from_args
+from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, config_from_args, ranged
 from virgort.config import VirgoConfig, with_overrides
 from virgort.errors import CommandError, VirgortError
 from virgort.transport import client
@@ -34,7 +34,7 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     p.add_argument("--robot", action="append", default=None, metavar="ID",
                    help="robot id to simulate (repeatable; default: config robot_id)")
     p.add_argument("--scenario", metavar="FILE", help="scenario TOML (robots and obstacles)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
+    p.add_argument("--duration", type=ranged(float, 0, lo_open=True), default=None, metavar="S",
                    help="stop after this many seconds (default: run until signalled)")
     add_session_args(p)
     p.set_defaults(func=cmd_sim)

@@ -11,6 +11,7 @@ import asyncio
 import logging
 import math
 import time
+from collections import deque
 from typing import Protocol
 
 from virgort.config import VirgoConfig
@@ -35,6 +36,11 @@ ZERO = Wheels(0.0, 0.0)
 # Frames of different types are stamped apart by a few ms and may arrive out of order by
 # one frame; an uptime that falls by more than this is a restart.
 UPTIME_SLACK_S = 0.5
+# Undecodable input (CRC, framing, version/length/type errors) faster than this over the
+# last second is a fault, `serial_framing`: noise, a wrong baud rate, or not our firmware.
+# A healthy line has none; a bad cable a few per second, still worth only the counters.
+FRAME_ERROR_FAULT_PER_S = 20.0
+FRAME_ERROR_WINDOW_S = 1.0
 
 
 class PlantSink(Protocol):
@@ -83,6 +89,8 @@ class SerialBridge:
             "mag_published": 0, "pose_published": 0, "boots_missed": 0,
         }
         self.stopping = False
+        # (time, cumulative frame errors) at each status, for the error rate's window.
+        self._errors: deque[tuple[float, int]] = deque([(self.now(), 0)])
         link.on_frame = self.on_frame
 
     # -- Zenoh → robot ------------------------------------------------------
@@ -190,6 +198,16 @@ class SerialBridge:
         log.warning("firmware started (reset cause %s, fw %d.%d)", cause, msg.fw_major,
                     msg.fw_minor)
 
+    def frame_error_rate(self, now: float, errors: int) -> float:
+        """Frame errors per second over the last `FRAME_ERROR_WINDOW_S` (at least): the
+        baseline is the newest sample at least a window old."""
+        hist = self._errors
+        hist.append((now, errors))
+        while len(hist) > 2 and hist[1][0] <= now - FRAME_ERROR_WINDOW_S:
+            hist.popleft()
+        t0, e0 = hist[0]
+        return (errors - e0) / max(FRAME_ERROR_WINDOW_S, now - t0)
+
     def plant_status(self) -> PlantStatus:
         counters = dict(self.link.counters())
         counters.update(self.counters)
@@ -197,6 +215,10 @@ class SerialBridge:
         fw = self._fw_status
         if not self.link.connected:
             faults.append("serial_down")
+        errors = sum(counters.get(k, 0)
+                     for k in ("crc_errors", "framing_errors", "other_frame_errors"))
+        if self.frame_error_rate(self.now(), errors) > FRAME_ERROR_FAULT_PER_S:
+            faults.append("serial_framing")
         flags = StatusFlags(fw.flags) if fw is not None else StatusFlags.NONE
         if fw is not None:
             counters.update({

@@ -27,6 +27,11 @@ log = logging.getLogger(__name__)
 # full queue means the port is stuck and dropping (counted) beats blocking the loop.
 TX_QUEUE_FRAMES = 256
 
+# Line rates the command line accepts (bit/s): from the slowest rate still in common use
+# to Linux's fastest termios rate; anything between (a USB adapter's custom rate) is fine.
+BAUD_MIN = 300
+BAUD_MAX = 4_000_000
+
 Opener = Callable[[str, int], Any]
 
 
@@ -133,6 +138,7 @@ class SerialLink:
         self.down_since: float | None = None
         self.last_outage_s: float | None = None  # how long the last reconnect took
         self.last_error = ""
+        self._open_error_logged = ""  # log each distinct open failure once, not per retry
 
     # -- state ---------------------------------------------------------------
 
@@ -200,8 +206,13 @@ class SerialLink:
                     ser = await asyncio.to_thread(self._opener, self.port, self.baud)
                 except TransportError as exc:
                     self.last_error = str(exc)
+                    if self.last_error != self._open_error_logged:
+                        self._open_error_logged = self.last_error
+                        log.warning("serial: %s (retrying every %g s)", self.last_error,
+                                    self.reconnect_s)
                     await asyncio.sleep(self.reconnect_s)
                     continue
+                self._open_error_logged = ""
                 await self._serve(loop, ser)
                 await asyncio.sleep(self.reconnect_s)
         finally:
