@@ -15,6 +15,7 @@ import contextlib
 import json
 import os
 import select
+import shutil
 import signal
 import sys
 import tempfile
@@ -28,8 +29,10 @@ import numpy as np
 
 from hil.firmware_core import FirmwareCore
 from hil.robot_model import make_robot
+from virgort.cli.common import ArgumentParser, ranged
 from virgort.config import VirgoConfig, load_config
 from virgort.errors import VirgortError
+from virgort.serial.link import BAUD_MAX, BAUD_MIN
 from virgort.serial.protocol import ResetCause
 
 BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
@@ -39,16 +42,20 @@ CATCH_UP_S = 0.005  # how late the send loop may be without the line losing time
 
 class PtyPort:
     """A pty of our own, reached through a stable symlink that comes and goes with it,
-    so a disconnect looks to the host like an unplugged USB device."""
+    so a disconnect looks to the host like an unplugged USB device. Without `link` the
+    symlink lives in a temp dir of its own, made at the first open and removed by
+    `release()`."""
 
     def __init__(self, link: str | None):
-        if link is None:
-            link = str(Path(tempfile.mkdtemp(prefix="virgo-mock-")) / "tty")
-        self.path = link
+        self._tmpdir: str | None = None
+        self.path = link or ""
         self.fd: int | None = None
         self._slave: int | None = None
 
     def open(self) -> None:
+        if not self.path:
+            self._tmpdir = tempfile.mkdtemp(prefix="virgo-mock-")
+            self.path = str(Path(self._tmpdir) / "tty")
         master, slave = os.openpty()
         # Raw at once: with the default line discipline our own frames would echo back.
         tty.setraw(slave)
@@ -56,16 +63,28 @@ class PtyPort:
         self.fd, self._slave = master, slave
         with contextlib.suppress(FileNotFoundError):
             os.unlink(self.path)
-        os.symlink(os.ttyname(slave), self.path)
+        try:
+            os.symlink(os.ttyname(slave), self.path)
+        except OSError:
+            self.close()
+            raise
 
     def close(self) -> None:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(self.path)
+        if self.path:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self.path)
         for fd in (self.fd, self._slave):
             if fd is not None:
                 with contextlib.suppress(OSError):
                     os.close(fd)
         self.fd = self._slave = None
+
+    def release(self) -> None:
+        """Close for good, and remove the temp dir if we made one."""
+        self.close()
+        if self._tmpdir is not None:
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
+            self._tmpdir = None
 
 
 class DevicePort:
@@ -77,8 +96,10 @@ class DevicePort:
 
     def open(self) -> None:
         fd = os.open(self.path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-        if os.isatty(fd):
-            tty.setraw(fd)
+        if not os.isatty(fd):  # /dev/null, a plain file: nobody could be at the other end
+            os.close(fd)
+            raise OSError("not a terminal (tty)")
+        tty.setraw(fd)
         self.fd = fd
 
     def close(self) -> None:
@@ -86,6 +107,9 @@ class DevicePort:
             with contextlib.suppress(OSError):
                 os.close(self.fd)
         self.fd = None
+
+    def release(self) -> None:
+        self.close()
 
 
 class TxLine:
@@ -211,8 +235,8 @@ class MockFirmware:
             emit("target", left=self._target[0], right=self._target[1])
 
     def run(self) -> int:
+        """Serve until `stopping`; the port must be open (`port.open()`)."""
         a = self.args
-        self.port.open()
         sys.stdout.write(self.port.path + "\n")
         sys.stdout.flush()
         x, y, yaw, _, _ = self.robot.pose()
@@ -278,11 +302,18 @@ class MockFirmware:
         return 0
 
 
+PROG = "python -m hil.mock_firmware"
+MAX_DELAY_MS = 10_000.0  # far past any watchdog; beyond it a "delay" is a dead line
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m hil.mock_firmware", description=__doc__)
-    p.add_argument("--port", help="use this existing port instead of opening a pty")
+    rate = ranged(float, 0.0, 1.0)
+    seconds = ranged(float, 0.0)
+    p = ArgumentParser(prog=PROG, description=__doc__)
+    p.add_argument("--port", help="use this existing port (a tty) instead of opening a pty")
     p.add_argument("--link", help="path of the symlink to our pty (default: a temp file)")
-    p.add_argument("--baud", type=int, default=115200, help="line rate to keep to, bit/s")
+    p.add_argument("--baud", type=ranged(int, BAUD_MIN, BAUD_MAX), default=115200,
+                   help="line rate to keep to, bit/s")
     p.add_argument("--scenario", metavar="FILE",
                    help="scenario TOML (docs/scenarios.md): start pose, obstacles, [sim]")
     p.add_argument("--robot", metavar="ID",
@@ -290,40 +321,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", help="virgort config TOML")
     p.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="SECTION.KEY=VALUE")
-    p.add_argument("--corrupt-rate", type=float, default=0.0,
+    p.add_argument("--corrupt-rate", type=rate, default=0.0,
                    help="probability of flipping one bit in a sent frame")
-    p.add_argument("--drop-rate", type=float, default=0.0,
+    p.add_argument("--drop-rate", type=rate, default=0.0,
                    help="probability of not sending a frame (its sequence number is used)")
-    p.add_argument("--rx-corrupt-rate", type=float, default=0.0,
+    p.add_argument("--rx-corrupt-rate", type=rate, default=0.0,
                    help="probability of flipping one bit in a received (host) frame")
-    p.add_argument("--rx-drop-rate", type=float, default=0.0,
+    p.add_argument("--rx-drop-rate", type=rate, default=0.0,
                    help="probability of losing a received (host) frame")
     p.add_argument("--log-targets", action="store_true",
                    help="log every change of the wheel target (event 'target')")
-    p.add_argument("--delay-ms", type=float, default=0.0, help="extra latency of every frame")
-    p.add_argument("--disconnect-after", type=float, metavar="S",
+    p.add_argument("--delay-ms", type=ranged(float, 0.0, MAX_DELAY_MS), default=0.0,
+                   help="extra latency of every frame")
+    p.add_argument("--disconnect-after", type=seconds, metavar="S",
                    help="close the port after S seconds (the pty path vanishes)")
-    p.add_argument("--disconnect-for", type=float, default=1.0, metavar="S",
+    p.add_argument("--disconnect-for", type=seconds, default=1.0, metavar="S",
                    help="how long the port stays away")
-    p.add_argument("--reset-after", type=float, metavar="S",
+    p.add_argument("--reset-after", type=seconds, metavar="S",
                    help="reset the microcontroller after S seconds")
-    p.add_argument("--seed", type=int, default=None,
+    p.add_argument("--seed", type=ranged(int, 0), default=None,
                    help="noise and fault seed (default: the scenario's or sim.seed)")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    for name in ("corrupt_rate", "drop_rate", "rx_corrupt_rate", "rx_drop_rate"):
-        if not 0.0 <= getattr(args, name) <= 1.0:
-            sys.stderr.write(f"mock_firmware: --{name.replace('_', '-')} must be in [0, 1]\n")
-            return 2
+    parser = build_parser()
+    args = parser.parse_args(argv)
     try:
         cfg = load_config(args.config, args.overrides)
         fw = MockFirmware(cfg, args)
     except VirgortError as exc:
-        sys.stderr.write(f"mock_firmware: {exc}\n")
-        return 2
+        parser.error(str(exc))
 
     def _stop(signum: int, frame: Any) -> None:
         fw.stopping = True
@@ -334,11 +362,19 @@ def main(argv: list[str] | None = None) -> int:
     def _disconnect(signum: int, frame: Any) -> None:
         fw.disconnect_now = True
 
-    signal.signal(signal.SIGINT, _stop)
-    signal.signal(signal.SIGTERM, _stop)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _stop)
     signal.signal(signal.SIGUSR1, _reset)
     signal.signal(signal.SIGUSR2, _disconnect)
-    return fw.run()
+    try:
+        try:
+            fw.port.open()  # before anything runs: a bad --port or --link is a usage error
+        except OSError as exc:
+            flag = "--port" if args.port else "--link"
+            parser.error(f"{flag} {fw.port.path}: cannot open: {exc.strerror or exc}")
+        return fw.run()
+    finally:
+        fw.port.release()
 
 
 if __name__ == "__main__":
