@@ -12,10 +12,12 @@ import sys
 from dataclasses import replace
 from typing import Any
 
-from virgort.cli.common import EXIT_OK, config_from_args, print_json, progress
+from virgort.cli.common import EXIT_OK, config_from_args, print_json, progress, ranged
 from virgort.errors import ConfigError
 from virgort.magnetics import calibrate, design
 from virgort.magnetics.catalog import CATALOG, MagnetSpec, get_magnet, load_catalog
+
+MAX_SAMPLES = 100_000  # per calibration point; the paper's rig took 80
 
 
 def parse_grid(text: str, option: str) -> list[float]:
@@ -64,6 +66,14 @@ def _magnets(args: argparse.Namespace, default: list[str]) -> list[MagnetSpec]:
     return out
 
 
+def _check_plot(args: argparse.Namespace) -> None:
+    """A --plot path savefig would refuse is refused now, before the sweep."""
+    if args.plot:
+        from virgort.cli.plots import check_plot_path
+
+        check_plot_path(args.plot)
+
+
 def _br(args: argparse.Namespace) -> float:
     return config_from_args(args).magnets.br_T
 
@@ -90,6 +100,7 @@ def _grids(args: argparse.Namespace) -> tuple[list[float], list[float]]:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    _check_plot(args)
     mags = _magnets(args, [])
     sep = _positive(parse_grid(args.separation_cm, "--separation-cm"), "--separation-cm")
     dist, ang = _grids(args)
@@ -108,13 +119,12 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_optimize(args: argparse.Namespace) -> int:
+    _check_plot(args)
     mags = _magnets(args, ["a", "b", "c", "d"])
     sep = _positive(parse_grid(args.separation_cm, "--separation-cm"), "--separation-cm")
     dist, ang = _grids(args)
     limit = None
     if args.max_separation_cm is not None:
-        if not args.max_separation_cm > 0:
-            raise ConfigError("must be positive", source="--max-separation-cm")
         limit = args.max_separation_cm / 100.0
     progress(f"design: sweeping {len(mags)} magnets x {len(sep)} separations x "
              f"{len(dist)} distances x {len(ang)} angles")
@@ -150,11 +160,10 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
+    _check_plot(args)
     cfg = config_from_args(args).magnets
     name = args.magnet[0] if args.magnet else cfg.magnet
     magnet = _magnets(args, [name])[0]
-    if args.separation_cm is not None and not args.separation_cm > 0:
-        raise ConfigError("must be positive", source="--separation-cm")
     setup = calibrate.CalibrationSetup(
         magnet=name,
         separation_m=(args.separation_cm / 100.0) if args.separation_cm else cfg.separation_m,
@@ -162,16 +171,10 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     if args.noise_ut is not None:
-        if args.noise_ut < 0:
-            raise ConfigError("must not be negative", source="--noise-ut")
         setup = replace(setup, noise_ut=args.noise_ut)
     if args.samples is not None:
-        if args.samples < 1:
-            raise ConfigError("must be at least 1", source="--samples")
         setup = replace(setup, samples_per_point=args.samples)
     if args.misalignment_deg is not None:
-        if not 0 <= args.misalignment_deg <= 20:
-            raise ConfigError("must lie in [0, 20]", source="--misalignment-deg")
         setup = replace(setup, misalignment_deg=args.misalignment_deg)
     if args.no_misalignment:
         setup = replace(setup, misalignment_deg=0.0)
@@ -207,6 +210,7 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     grids.add_argument("--angle-deg", default="-45:45:5",
                        help="approach angles averaged per distance (default -45:45:5)")
     both = [*parents, shared]
+    positive = ranged(float, 0.0, lo_open=True)
 
     c = dsub.add_parser("catalog", parents=both, help="list the magnets")
     c.set_defaults(func=_cmd_catalog)
@@ -217,16 +221,19 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
 
     o = dsub.add_parser("optimize", parents=[*both, grids], help="best W per magnet")
     o.add_argument("--separation-cm", default="1:11:0.1", help="W grid (default 1:11:0.1)")
-    o.add_argument("--max-separation-cm", type=float, help="space limit on W, cm")
+    o.add_argument("--max-separation-cm", type=positive, help="space limit on W, cm")
     o.set_defaults(func=_cmd_optimize)
 
     k = dsub.add_parser("calibrate", parents=both, help="simulated section 4.1 study")
     k.add_argument("--magnet", action="append", metavar="NAME", help="default: config")
-    k.add_argument("--separation-cm", type=float, help="W, cm (default: config)")
-    k.add_argument("--seed", type=int, default=1)
-    k.add_argument("--noise-ut", type=float, help="sensor noise, 1σ per axis, µT (1.5)")
-    k.add_argument("--samples", type=int, help="samples averaged per point (80)")
-    k.add_argument("--misalignment-deg", type=float, help="top magnet tilt, deg (1.5)")
+    k.add_argument("--separation-cm", type=positive, help="W, cm (default: config)")
+    k.add_argument("--seed", type=ranged(int, 0), default=1)
+    k.add_argument("--noise-ut", type=ranged(float, 0.0),
+                   help="sensor noise, 1σ per axis, µT (1.5)")
+    k.add_argument("--samples", type=ranged(int, 1, MAX_SAMPLES),
+                   help="samples averaged per point (80)")
+    k.add_argument("--misalignment-deg", type=ranged(float, 0.0, 20.0),
+                   help="top magnet tilt, deg (1.5)")
     k.add_argument("--no-misalignment", action="store_true", help="perfectly aligned magnets")
     k.add_argument("--no-offset", action="store_true", help="sensor exactly at the midpoint")
     k.set_defaults(func=_cmd_calibrate)

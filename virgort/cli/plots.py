@@ -13,6 +13,33 @@ if TYPE_CHECKING:
     from virgort.cli.harness import ScenarioResult
 
 
+def check_plot_path(path: str | Path, option: str = "--plot") -> None:
+    """Refuse, before a run, a figure path that savefig would refuse after it: an unknown
+    format or a folder that cannot be written. No suffix is fine (matplotlib adds .png)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    from virgort.errors import ConfigError
+
+    out = Path(path)
+    fmt = out.suffix.lower().removeprefix(".")
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if fmt and fmt not in formats:
+        raise ConfigError(f"format {fmt!r} is not supported (use one of "
+                          f"{', '.join(sorted(formats))})", source=f"{option} {path}")
+    if out.is_dir():
+        raise ConfigError("is a directory", source=f"{option} {path}")
+    existed = out.exists()
+    try:  # the only sure test of "can be written" (root may write where access() lies)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with open(out, "ab"):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"cannot write: {exc.strerror or exc}",
+                          source=f"{option} {path}") from exc
+    if not existed:
+        out.unlink()
+
+
 def plot_scenario(result: ScenarioResult, path: str | Path) -> Path:
     import matplotlib
 

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, print_json, progress
+from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, print_json, progress, ranged
 from virgort.cli.harness import (
     ScenarioResult,
     load_and_run,
@@ -23,6 +23,8 @@ from virgort.cli.harness import (
 )
 from virgort.errors import ConfigError
 from virgort.sim.scenario import Scenario, load_scenario, randomize
+
+MAX_JOBS = 256  # worker processes; more is a typo, not a machine
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -43,9 +45,11 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
         "robot on its path (inside the frontal sector) and fresh noise; report rates.",
     )
     b.add_argument("file", help="scenario TOML")
-    b.add_argument("--runs", type=int, default=100, help="number of runs (default 100)")
+    b.add_argument("--runs", type=ranged(int, 1), default=100,
+                   help="number of runs (default 100)")
     b.add_argument("--seed", type=int, default=1, help="seed of the placements")
-    b.add_argument("--jobs", type=int, default=0, help="worker processes (0: one per core)")
+    b.add_argument("--jobs", type=ranged(int, 0, MAX_JOBS), default=0,
+                   help="worker processes (0: one per core)")
     b.add_argument("--json", action="store_true", help="JSON report on stdout")
     b.add_argument("--failures", metavar="DIR", help="write each failed variant's TOML here")
     b.set_defaults(func=_batch)
@@ -62,6 +66,10 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
 
 
 def _scenario(args: argparse.Namespace) -> int:
+    if args.plot:
+        from virgort.cli.plots import check_plot_path
+
+        check_plot_path(args.plot)  # now, not after the run
     try:
         result = load_and_run(
             args.file, config_file=args.config, overrides=args.overrides,
@@ -121,9 +129,6 @@ def _batch_one(job: tuple[dict[str, Any], dict[str, Any], int]) -> dict[str, Any
 
 
 def _batch(args: argparse.Namespace) -> int:
-    if args.runs < 1:
-        sys.stderr.write("virgort: error: --runs: must be at least 1\n")
-        return EXIT_USAGE
     try:
         base = load_scenario(args.file)
         cfg = scenario_config(base, config_file=args.config, overrides=args.overrides)
@@ -188,7 +193,13 @@ def _demo(args: argparse.Namespace) -> int:
     from virgort.cli.plots import plot_scenario
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:  # before the runs: a folder we cannot make is a usage error, not a traceback
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create the folder: {exc.strerror or exc}",
+                          source=f"--out {out}") from exc
+    if not os.access(out, os.W_OK):
+        raise ConfigError("cannot write in the folder", source=f"--out {out}")
     results = []
     for name in ("paper_right", "paper_left"):
         progress(f"running {name} …")
