@@ -1,0 +1,194 @@
+"""Bad input on every entry point's command line: exit 2, one line naming the flag, field
+or file, no traceback, and nothing started (no pty path, no `serving`, no run).
+
+One row per case. `virgort …` rows run `python -m virgort`, `fw …` rows run
+`python -m hil.mock_firmware`, both with the repository root as the working directory.
+Placeholders: {garbage} 2 kB of random bytes, {bom} a file starting `\\xff\\xfe[robot]`,
+{latin1} TOML text in Latin-1, {file} an existing plain file, {paper} a shipped scenario.
+Rows whose fix belongs to another branch are strict xfails, so they fail the moment that
+fix lands and their mark must then go.
+"""
+
+from __future__ import annotations
+
+import random
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = str(ROOT / "config" / "scenarios" / "paper_right.toml")
+# Long-running commands (sim, bridge, firmware) must refuse at start-up: well inside this.
+TIMEOUT_S = 60.0
+# cmd rows must never leave loopback, even if the fix under test is missing.
+LOOPBACK = ("--no-multicast-scouting", "--listen", "tcp/127.0.0.1:0", "--set",
+            "zenoh.connect=[]")
+
+
+def _other(area: str, *row: object) -> object:
+    marks = [pytest.mark.xfail(strict=True, reason=f"fixed in the {area} branch")]
+    if area == "net":
+        marks.append(pytest.mark.zenoh)  # a broken `cmd` may open a (loopback) session
+    return pytest.param(*row, marks=marks)
+
+
+CASES = [
+    # (argv, text the error line must contain)
+    # -- virgort sim / run / router: start-up refusals
+    ("virgort sim --duration -1", "--duration"),
+    ("virgort sim --duration nan", "--duration"),
+    ("virgort sim --duration inf", "--duration"),
+    ("virgort sim --duration abc", "--duration"),
+    (["virgort", "sim", "--duration", b"\xff"], "--duration"),
+    ("virgort run --robot a/b", "robot_id"),
+    # -- virgort bridge
+    ("virgort bridge --robot a/b --serial /dev/null", "robot_id"),
+    ("virgort bridge --baud 0 --serial /dev/null", "--baud"),
+    ("virgort bridge --baud -5 --serial /dev/null", "--baud"),
+    ("virgort bridge --baud 1 --serial /dev/null", "--baud"),
+    ("virgort bridge --baud 9600.5 --serial /dev/null", "--baud"),
+    # -- virgort scenario / batch / demo
+    ("virgort scenario {paper} --plot {tmp}/x.txt", "--plot"),
+    ("virgort scenario {paper} --plot /proc/virgort-x/x.png", "--plot"),
+    ("virgort scenario {paper} --plot {tmp}", "--plot"),
+    ("virgort batch {paper} --jobs -1", "--jobs"),
+    ("virgort batch {paper} --jobs 100000", "--jobs"),
+    ("virgort batch {paper} --runs 0", "--runs"),
+    ("virgort batch {paper} --runs x", "--runs"),
+    ("virgort demo --out {file}", "--out"),
+    ("virgort demo --out /proc/virgort-x", "--out"),
+    # -- virgort design
+    ("virgort design optimize --max-separation-cm nan", "--max-separation-cm"),
+    ("virgort design calibrate --separation-cm 0", "--separation-cm"),
+    ("virgort design calibrate --seed -1", "--seed"),
+    ("virgort design calibrate --noise-ut -1", "--noise-ut"),
+    ("virgort design calibrate --samples 0", "--samples"),
+    ("virgort design calibrate --samples 1e12", "--samples"),
+    ("virgort design calibrate --misalignment-deg 30", "--misalignment-deg"),
+    ("virgort design calibrate --plot {tmp}/x.txt", "--plot"),
+    ("virgort design evaluate --magnet a --separation-cm 2 --plot {tmp}/x.txt", "--plot"),
+    # -- python -m hil.mock_firmware
+    ("fw --baud 0", "--baud"),
+    ("fw --baud -9600", "--baud"),
+    ("fw --baud 1", "--baud"),
+    (["fw", "--baud", b"\xff\xfe"], "--baud"),
+    ("fw --delay-ms -5", "--delay-ms"),
+    ("fw --delay-ms 1e9", "--delay-ms"),
+    ("fw --disconnect-after -1", "--disconnect-after"),
+    ("fw --disconnect-for nan", "--disconnect-for"),
+    ("fw --reset-after -1", "--reset-after"),
+    ("fw --reset-after nan", "--reset-after"),
+    ("fw --corrupt-rate 2", "--corrupt-rate"),
+    ("fw --rx-drop-rate -0.1", "--rx-drop-rate"),
+    ("fw --seed -1", "--seed"),
+    ("fw --port /dev/null", "--port"),
+    ("fw --port /nonexistent", "--port"),
+    ("fw --port {file}", "--port"),
+    ("fw --link /nonexistent/dir/tty", "--link"),
+    # -- files and overrides: fixed by config (read_toml, sim.seed range, scenario [set])
+    # fixed by config
+    _other("config", "virgort config check {garbage}", "garbage.toml"),
+    # fixed by config
+    _other("config", "virgort config check {bom}", "bom.toml"),
+    # fixed by config
+    _other("config", "virgort config check {latin1}", "latin1.toml"),
+    # fixed by config
+    _other("config", "virgort config show --config {garbage}", "garbage.toml"),
+    # fixed by config
+    _other("config", "virgort scenario {garbage}", "garbage.toml"),
+    # fixed by config
+    _other("config", "virgort batch {garbage} --runs 1", "garbage.toml"),
+    # fixed by config
+    _other("config", "virgort run --scenario {garbage}", "garbage.toml"),
+    # fixed by config
+    _other("config", "virgort sim --scenario {garbage}", "garbage.toml"),
+    # fixed by config
+    _other("config", "virgort sim --config {bom}", "bom.toml"),
+    # fixed by config
+    _other("config", "virgort design catalog --catalog {garbage}", "garbage.toml"),
+    # fixed by config
+    _other("config", "fw --config {garbage}", "garbage.toml"),
+    # fixed by config
+    _other("config", "fw --scenario {garbage}", "garbage.toml"),
+    # fixed by config
+    _other("config", "virgort scenario {paper} --set sim.seed=-1", "sim.seed"),
+    # fixed by config
+    _other("config", "virgort batch {paper} --runs 2 --seed -1", "seed"),
+    # -- virgort cmd: fixed by net (each row below)
+    # fixed by net
+    _other("net", ["virgort", "cmd", "--robot", "r1", "call", "GOTO", "--payload", "{}",
+                   *LOOPBACK], "GOTO"),
+    # fixed by net
+    _other("net", ["virgort", "cmd", "--robot", "r1", "call", "goto", "--payload",
+                   b"\xff\xfe{", *LOOPBACK], "--payload"),
+    # fixed by net
+    _other("net", ["virgort", "cmd", "--robot", "", "status", *LOOPBACK], "--robot"),
+    # fixed by net
+    _other("net", ["virgort", "cmd", "--robot", "r1", "wait-idle", "--timeout", "-1",
+                   *LOOPBACK], "--timeout"),
+]
+
+
+def _id(row: object) -> str:
+    if isinstance(row, str):
+        return row
+    words = [a.decode("utf-8", "backslashreplace") if isinstance(a, bytes) else a
+             for a in row if a not in LOOPBACK]
+    return " ".join(w if w else "''" for w in words)
+
+
+def _ids(case: object) -> str:
+    values = case.values if hasattr(case, "values") else case
+    return _id(values[0])
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    d = tmp_path_factory.mktemp("bad")
+    garbage = d / "garbage.toml"
+    garbage.write_bytes(random.Random(7).randbytes(2048))
+    bom = d / "bom.toml"
+    bom.write_bytes(b"\xff\xfe[robot]\n")
+    latin1 = d / "latin1.toml"
+    latin1.write_bytes('robot_id = "r\u00e9"\n'.encode("latin-1"))
+    plain = d / "plain"
+    plain.write_text("not a folder\n")
+    out = d / "out"
+    out.mkdir()
+    return {"garbage": str(garbage), "bom": str(bom), "latin1": str(latin1),
+            "file": str(plain), "paper": PAPER, "tmp": str(out)}
+
+
+def _argv(row: str | list, files: dict[str, str]) -> list[str | bytes]:
+    words = row.split() if isinstance(row, str) else list(row)
+    words = [w.format(**files) if isinstance(w, str) else w for w in words]
+    head = {"virgort": ["-m", "virgort"], "fw": ["-m", "hil.mock_firmware"]}[words[0]]
+    return [sys.executable, *head, *words[1:]]
+
+
+@pytest.mark.parametrize(("row", "names"), CASES, ids=[_ids(c) for c in CASES])
+def test_bad_input_is_refused_in_one_line(row, names, files) -> None:
+    """Exit 2 at start-up, one short stderr line naming the culprit, no traceback."""
+    argv = _argv(row, files)
+    try:
+        r = subprocess.run(argv, cwd=ROOT, capture_output=True, timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f"still running after {exc.timeout:.0f} s: not refused at start-up")
+    err = r.stderr.decode("utf-8", "replace")
+    out = r.stdout.decode("utf-8", "replace")
+    assert "Traceback" not in err, err[-2000:]
+    assert r.returncode == 2, (r.returncode, err[-1000:])
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, f"expected one error line, got:\n{err[-2000:]}"
+    assert names in lines[0] and "error" in lines[0], lines[0]
+    assert len(lines[0]) <= 400, lines[0]
+    assert out == "", f"something ran before the refusal: {out[:500]}"
+
+
+def test_the_error_line_reads_flag_then_rule_then_value() -> None:
+    """The shared range helper's wording: `PROG: error: --flag: must be … (got VALUE)`."""
+    r = subprocess.run([sys.executable, "-m", "virgort", "sim", "--duration", "-1"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert r.stderr == "virgort sim: error: --duration: must be a finite number > 0 (got -1)\n"
