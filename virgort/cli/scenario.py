@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, print_json, progress
+from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, print_json, progress, ranged
 from virgort.cli.harness import (
     ScenarioResult,
     load_and_run,
@@ -25,6 +25,8 @@ from virgort.cli.harness import (
 from virgort.config import VirgoConfig, load_config
 from virgort.errors import ConfigError
 from virgort.sim.scenario import Scenario, load_scenario, randomize, reproducible_toml
+
+MAX_JOBS = 256  # worker processes; more is a typo, not a machine
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -47,9 +49,12 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
         "Walls stay where the file puts them. --set wins over the file, as in `scenario`.",
     )
     b.add_argument("file", help="scenario TOML")
-    b.add_argument("--runs", type=int, default=100, help="number of runs (default 100)")
-    b.add_argument("--seed", type=int, default=1, help="seed of the placements (>= 0)")
-    b.add_argument("--jobs", type=int, default=0, help="worker processes (0: one per core)")
+    b.add_argument("--runs", type=ranged(int, 1), default=100,
+                   help="number of runs (default 100)")
+    b.add_argument("--seed", type=ranged(int, 0), default=1,
+                   help="seed of the placements (>= 0)")
+    b.add_argument("--jobs", type=ranged(int, 0, MAX_JOBS), default=0,
+                   help="worker processes (0: one per core)")
     b.add_argument("--json", action="store_true", help="JSON report on stdout")
     b.add_argument("--failures", metavar="DIR",
                    help="write each failed variant here as a scenario file, runN.toml, that "
@@ -68,6 +73,10 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
 
 
 def _scenario(args: argparse.Namespace) -> int:
+    if args.plot:
+        from virgort.cli.plots import check_plot_path
+
+        check_plot_path(args.plot)  # now, not after the run
     try:
         result = load_and_run(
             args.file, config_file=args.config, overrides=args.overrides,
@@ -125,12 +134,6 @@ def _batch_one(job: tuple[dict[str, Any], dict[str, Any], int]) -> dict[str, Any
 
 
 def _batch(args: argparse.Namespace) -> int:
-    for flag, value, least, what in (("--runs", args.runs, 1, "at least 1"),
-                                     ("--seed", args.seed, 0, "0 or more"),
-                                     ("--jobs", args.jobs, 0, "0 (one per core) or more")):
-        if value < least:
-            sys.stderr.write(f"virgort: error: {flag}: must be {what}; got {value}\n")
-            return EXIT_USAGE
     out = Path(args.failures) if args.failures else None
     if out is not None and out.exists() and not out.is_dir():
         sys.stderr.write(f"virgort: error: --failures: {out} is not a directory\n")
@@ -219,7 +222,13 @@ def _demo(args: argparse.Namespace) -> int:
     from virgort.cli.plots import plot_scenario
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:  # before the runs: a folder we cannot make is a usage error, not a traceback
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create the folder: {exc.strerror or exc}",
+                          source=f"--out {out}") from exc
+    if not os.access(out, os.W_OK):
+        raise ConfigError("cannot write in the folder", source=f"--out {out}")
     results = []
     for name in ("paper_right", "paper_left"):
         progress(f"running {name} …")
