@@ -21,11 +21,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _sections() -> dict[str, Callable[[bool], dict[str, Any]]]:
-    from bench import codecs, loops, magnetics, serial_bench, simspeed, stop_latency
+    from bench import codecs, estop_flood, loops, magnetics, serial_bench, simspeed, stop_latency
 
     return {
         "loop_timing": loops.loop_timing,  # also the CPU figure (section 4)
         "stop_latency": stop_latency.run,
+        "estop_flood": estop_flood.run,
         "simulation": simspeed.run,
         "magnetics": magnetics.run,
         "codecs": codecs.run,
@@ -99,6 +100,26 @@ def table(res: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
                          _f(d["from_first_over_threshold"][f"{q}_ms"]), "", "", ""))
         rows.append(("detections measured / missed",
                      f"{d['from_completing_sample']['n']} / {d['missed']}", "", "", ""))
+    ef = res.get("estop_flood")
+    if ef:
+        lim = f"{_f(ef['limit_ms'], 0)} (limit)"
+        fl = ef["flood"]
+        for q in ("p50", "p99", "max"):
+            rows.append((f"estop under a {fl['rate_hz']:.0f}/s status flood: reply {q}, ms",
+                         _f(ef["reply"][f"{q}_ms"]), lim,
+                         _ratio(ef["reply"][f"{q}_ms"], ef["limit_ms"]),
+                         "≤ 100 ms" if q == "max" else ""))
+        for q in ("p50", "max"):
+            rows.append((f"estop reply → first estop wheel command {q}, ms",
+                         _f(ef["reply_to_first_estop_cmd"][f"{q}_ms"]),
+                         "10.00 (one drivetrain period)", "", ""))
+            rows.append((f"estop reply → wheels commanded zero {q}, ms",
+                         _f(ef["reply_to_zero"][f"{q}_ms"]),
+                         "10.00 (one drivetrain period)",
+                         _ratio(ef["reply_to_zero"][f"{q}_ms"], 10.0), ""))
+        rows.append(("estops answered ok / tries (flood replies busy / sent)",
+                     f"{ef['ok']} / {ef['tries']}",
+                     f"{fl['replies'].get('busy', 0)} / {fl['sent']}", "", ""))
     sim = res.get("simulation")
     if sim:
         for name, v in sim.items():

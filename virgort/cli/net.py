@@ -20,6 +20,7 @@ from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, config_from_args
 from virgort.config import VirgoConfig, with_overrides
 from virgort.errors import CommandError, VirgortError
 from virgort.transport import client
+from virgort.transport.commands import PRIORITY_VERBS
 from virgort.transport.session import add_session_args, open_session, zenoh_config_from_args
 
 log = logging.getLogger("virgort.net")
@@ -329,13 +330,15 @@ def _request(verb: str, rest: list[str]) -> tuple[str, Any]:
 def _call_retrying(session: Any, rid: str, verb: str, body: Any, raw: bytes | None,
                    timeout_s: float) -> dict:
     """One command; while nobody answers yet (routes still forming just after the session
-    opened), ask again until `timeout_s`. An empty answer means it was not delivered."""
+    opened), ask again until `timeout_s`. An empty answer means it was not delivered.
+    `estop` and `stop` are also asked again while the answer is `busy` (an older runtime
+    rate-limits them with everything else): a stop must get through."""
     t0 = time.monotonic()
     deadline = t0 + timeout_s
     while True:
         left = deadline - time.monotonic()
         try:
-            return client.call(session, rid, verb, body, raw=raw, timeout_s=max(0.2, left))
+            reply = client.call(session, rid, verb, body, raw=raw, timeout_s=max(0.2, left))
         except CommandError as exc:
             if time.monotonic() + 0.1 >= deadline:
                 if exc.code != "internal":
@@ -345,6 +348,11 @@ def _call_retrying(session: Any, rid: str, verb: str, body: Any, raw: bytes | No
                     f"{time.monotonic() - t0:.1f} s (runtime not running, or access denied)"
                 ) from exc
             time.sleep(0.1)
+            continue
+        busy = not reply.get("ok") and (reply.get("error") or {}).get("code") == "busy"
+        if not (busy and verb in PRIORITY_VERBS) or time.monotonic() + 0.02 >= deadline:
+            return reply
+        time.sleep(0.02)
 
 
 def _print_reply(reply: dict, as_json: bool) -> None:

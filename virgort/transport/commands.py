@@ -4,6 +4,10 @@ Every query gets exactly one JSON reply, `{"ok": true, "data": ...}` or `{"ok": 
 "error": {"code", "message", "field"}}`. The Zenoh thread does only cheap work: rate
 limit, size cap, parse and validate. Valid commands cross into the asyncio loop with
 `call_soon_threadsafe`; the loop calls the Runtime and sends the reply.
+
+`estop` and `stop` (PRIORITY_VERBS) take their own path: no rate limit, no in-flight cap,
+and they are executed before any queued ordinary command, so no other client, however
+many queries it sends, can get a stop refused as `busy` or delayed behind its work.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -29,7 +34,11 @@ from virgort.transport.keys import VERBS, RobotKeys, verb_of
 log = logging.getLogger(__name__)
 
 MOTION_VERBS = frozenset({"goto", "waypoints", "resume"})
-MAX_IN_FLIGHT = 32  # commands handed to the loop and not yet answered
+# Stops never wait: past the rate limit and the in-flight cap, answered before any
+# queued ordinary command. Both are idempotent and cheap, so a flood of them only keeps
+# the robot stopped.
+PRIORITY_VERBS = frozenset({"estop", "stop"})
+MAX_IN_FLIGHT = 32  # ordinary commands handed to the loop and not yet answered
 
 
 class CommandTarget(Protocol):
@@ -194,8 +203,9 @@ class CommandServer:
         self._bucket = TokenBucket(cfg.rate_limit_hz, cfg.burst)
         self._in_flight = 0
         self._lock = threading.Lock()
+        self._priority: deque[tuple[zenoh.Query, str, _Req]] = deque()  # stops, not yet run
         self.counters: dict[str, int] = {"queries": 0, "ok": 0, "rejected": 0, "busy": 0,
-                                         "internal": 0}
+                                         "internal": 0, "priority": 0}
         try:
             self._queryable = session.declare_queryable(self.keys.cmd_all, self._on_query)
         except zenoh.ZError as exc:
@@ -219,6 +229,9 @@ class CommandServer:
         self._count("queries")
         try:
             verb = verb_of(str(query.key_expr)) or ""
+            if verb in PRIORITY_VERBS:
+                self._on_priority(query, verb)
+                return
             if not self._bucket.take():
                 self._count("busy")
                 self._answer(query, error_reply("busy", "rate limit exceeded; retry later"))
@@ -227,9 +240,7 @@ class CommandServer:
             try:
                 req = parse_request(verb, payload, self._cfg)
             except CommandError as exc:
-                self._count("rejected")
-                self._answer(query, error_reply(exc.code, str(exc).split(": ", 1)[-1],
-                                                exc.field))
+                self._reject(query, exc)
                 return
             with self._lock:
                 if self._in_flight >= MAX_IN_FLIGHT:
@@ -252,29 +263,68 @@ class CommandServer:
             self._count("internal")
             self._answer(query, error_reply("internal", f"{type(exc).__name__}: {exc}"))
 
+    def _reject(self, query: zenoh.Query, exc: CommandError) -> None:
+        self._count("rejected")
+        self._answer(query, error_reply(exc.code, str(exc).split(": ", 1)[-1], exc.field))
+
+    def _on_priority(self, query: zenoh.Query, verb: str) -> None:
+        """A stop (Zenoh's thread): no bucket, no cap; queued ahead of ordinary work."""
+        payload = query.payload.to_bytes() if query.payload is not None else b""
+        try:
+            req = parse_request(verb, payload, self._cfg)
+        except CommandError as exc:
+            self._reject(query, exc)
+            return
+        with self._lock:
+            self._priority.append((query, verb, req))
+            self.counters["priority"] += 1
+        try:
+            self._loop.call_soon_threadsafe(self._run_priority)
+        except RuntimeError:
+            with self._lock:
+                with contextlib.suppress(ValueError):
+                    self._priority.remove((query, verb, req))
+            self._answer(query, error_reply("internal", "runtime is shutting down"))
+
+    def _run_priority(self) -> None:
+        """The loop: execute every pending stop now. Each ordinary command calls this
+        first too, so a stop that arrived behind queued work overtakes it."""
+        while True:
+            with self._lock:
+                if not self._priority:
+                    return
+                query, verb, req = self._priority.popleft()
+            self._answer(query, self._reply_for(verb, req))
+
     def _execute(self, query: zenoh.Query, verb: str, req: _Req) -> None:
         """The asyncio loop: run the command on the runtime and reply."""
+        self._run_priority()
         try:
-            data = self.dispatch(verb, req)
-            self._count("ok")
-            reply = ok_reply(data)
-        except CommandError as exc:
-            self._count("rejected")
-            reply = error_reply(exc.code, str(exc).split(": ", 1)[-1], exc.field)
-        except ConfigError as exc:
-            self._count("rejected")
-            reply = error_reply("bad_request", str(exc), exc.field)
-        except VirgortError as exc:
-            self._count("internal")
-            reply = error_reply("internal", str(exc))
-        except Exception as exc:
-            log.exception("command %s failed", verb)
-            self._count("internal")
-            reply = error_reply("internal", f"{type(exc).__name__}: {exc}")
+            reply = self._reply_for(verb, req)
         finally:
             with self._lock:
                 self._in_flight -= 1
         self._answer(query, reply)
+
+    def _reply_for(self, verb: str, req: _Req) -> bytes:
+        """Run one validated command (on the loop); its reply, whatever happens."""
+        try:
+            data = self.dispatch(verb, req)
+            self._count("ok")
+            return ok_reply(data)
+        except CommandError as exc:
+            self._count("rejected")
+            return error_reply(exc.code, str(exc).split(": ", 1)[-1], exc.field)
+        except ConfigError as exc:
+            self._count("rejected")
+            return error_reply("bad_request", str(exc), exc.field)
+        except VirgortError as exc:
+            self._count("internal")
+            return error_reply("internal", str(exc))
+        except Exception as exc:
+            log.exception("command %s failed", verb)
+            self._count("internal")
+            return error_reply("internal", f"{type(exc).__name__}: {exc}")
 
     def dispatch(self, verb: str, req: _Req) -> Any:
         """Call the runtime for one validated request (on the loop); returns reply data."""
