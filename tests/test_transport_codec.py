@@ -46,8 +46,10 @@ def test_key_layout():
     assert k.runtime_status == "virgo/r1/runtime/status"
     assert k.events == "virgo/r1/runtime/events"
     assert k.cmd("goto") == "virgo/r1/cmd/goto"
-    assert k.alive_runtime == "virgo/r1/alive/runtime"
-    assert k.alive_plant == "virgo/r1/alive/plant"
+    assert k.alive_runtime == "virgo/r1/alive/runtime/**"
+    assert k.runtime_token("z1") == "virgo/r1/alive/runtime/z1"
+    assert k.alive_plant == "virgo/r1/alive/plant/**"
+    assert k.plant_token("z1") == "virgo/r1/alive/plant/z1"
     assert keys.verb_of(k.cmd("estop")) == "estop"
     assert keys.verb_of(k.mag) is None
     assert keys.robot_of(k.pose) == "r1"

@@ -26,6 +26,7 @@ from virgort.transport.session import add_session_args, open_session, zenoh_conf
 log = logging.getLogger("virgort.net")
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+STARTUP_QUERY_S = 1.0  # how long `virgort run` asks who else runs its robot
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -262,11 +263,36 @@ async def _serve_robot(session: Any, cfg: VirgoConfig, loop: asyncio.AbstractEve
                 e.close()
 
 
+def _live_runtimes(session: Any, robot_id: str, timeout_s: float) -> list[str]:
+    """Keys of the runtime liveliness tokens alive for `robot_id` now."""
+    from virgort.transport.keys import RobotKeys
+
+    found = []
+    try:
+        for reply in session.liveliness().get(RobotKeys(robot_id).alive_runtime,
+                                              timeout=timeout_s):
+            if reply.ok is not None:
+                found.append(str(reply.ok.key_expr))
+    except Exception as exc:  # zenoh.ZError; the conflict check in the loop still holds
+        log.warning("run: liveliness query for %s failed: %s", robot_id, exc)
+    return found
+
+
 async def _run_main(cfgs: list[VirgoConfig], zc: Any) -> int:
     loop = asyncio.get_running_loop()
     session = open_session(zc)
     runtimes: list[Any] = []
     try:
+        # One runtime per robot: refuse to start beside a live one. (Two starting at
+        # the same instant both pass this; each then sees the other's token and holds
+        # the robot in a `conflict:runtime` safe stop until one is gone.)
+        for cfg in cfgs:
+            live = await loop.run_in_executor(None, _live_runtimes, session, cfg.robot_id,
+                                              STARTUP_QUERY_S)
+            if live:
+                sys.stderr.write(f"virgort run: error: robot {cfg.robot_id} already has a "
+                                 f"runtime ({', '.join(live)}); stop it first\n")
+                return EXIT_USAGE
         def on_signal() -> None:
             log.warning("run: stop signal; stopping the wheels and exiting")
             for rt in runtimes:

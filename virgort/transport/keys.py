@@ -23,6 +23,9 @@ DRIVE_WHEELS = "drive/wheels"
 RUNTIME_STATUS = "runtime/status"
 RUNTIME_EVENTS = "runtime/events"
 CMD_PREFIX = "cmd"
+# Liveliness: each session declares its own token under these, `<prefix>/<zenoh id>`, so
+# that two runtimes (or two plants) for one robot can be told apart and counted; watchers
+# subscribe to `<prefix>/**` (which also matches a bare `<prefix>` of older versions).
 ALIVE_RUNTIME = "alive/runtime"
 ALIVE_PLANT = "alive/plant"
 
@@ -78,11 +81,21 @@ class RobotKeys:
 
     @property
     def alive_runtime(self) -> str:
-        return self._k(ALIVE_RUNTIME)
+        """Every runtime token of this robot (subscribe or query with this)."""
+        return self._k(f"{ALIVE_RUNTIME}/**")
 
     @property
     def alive_plant(self) -> str:
-        return self._k(ALIVE_PLANT)
+        """Every plant token of this robot (subscribe or query with this)."""
+        return self._k(f"{ALIVE_PLANT}/**")
+
+    def runtime_token(self, owner: str) -> str:
+        """The runtime token one session (`owner`: its Zenoh id) declares."""
+        return self._k(f"{ALIVE_RUNTIME}/{_segment(owner)}")
+
+    def plant_token(self, owner: str) -> str:
+        """The plant token one session (`owner`: its Zenoh id) declares."""
+        return self._k(f"{ALIVE_PLANT}/{_segment(owner)}")
 
     def cmd(self, verb: str) -> str:
         """Key of one command verb (any well-formed verb: unknown ones get a typed reply)."""
@@ -98,6 +111,18 @@ class RobotKeys:
     @property
     def all(self) -> str:
         return self._k("**")
+
+
+def _segment(owner: str) -> str:
+    if not ROBOT_ID_RE.match(owner):
+        raise ValueError(f"invalid token owner {owner!r}")
+    return owner
+
+
+def token_owner(key: str) -> str:
+    """The owner segment of a liveliness token key (the bare prefix: "")."""
+    parts = str(key).split("/")
+    return parts[4] if len(parts) > 4 else ""
 
 
 def verb_of(key: str) -> str | None:

@@ -20,7 +20,7 @@ import zenoh
 from virgort.errors import TransportError
 from virgort.messages import MagSample, PlantStatus, Pose, WheelCommand
 from virgort.transport import codec
-from virgort.transport.keys import RobotKeys
+from virgort.transport.keys import RobotKeys, token_owner
 
 log = logging.getLogger(__name__)
 
@@ -49,9 +49,11 @@ class PlantServer:
                 self.keys.pose, congestion_control=zenoh.CongestionControl.DROP, express=True)
             self._pub_status = session.declare_publisher(self.keys.plant_status)
             self._sub = session.declare_subscriber(self.keys.wheels, self._on_sample)
+            self._runtimes: set[str] = set()  # owners of live alive/runtime tokens
             self._live_sub = session.liveliness().declare_subscriber(
                 self.keys.alive_runtime, self._on_runtime_live, history=True)
-            self._token = session.liveliness().declare_token(self.keys.alive_plant)
+            self._token = session.liveliness().declare_token(
+                self.keys.plant_token(str(session.zid())))
         except zenoh.ZError as exc:
             raise TransportError(f"plant server for {robot_id}: {exc}") from exc
         self._closed = False
@@ -114,7 +116,15 @@ class PlantServer:
             cb(cmd)
 
     def _on_runtime_live(self, sample: zenoh.Sample) -> None:
-        alive = sample.kind == zenoh.SampleKind.PUT
+        owner = token_owner(str(sample.key_expr))
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._runtimes.add(owner)
+            else:
+                self._runtimes.discard(owner)
+            alive = bool(self._runtimes)
+        if alive == self.runtime_alive:
+            return
         self.runtime_alive = alive
         self.counters["runtime_alive_changes"] += 1
         with self._lock:

@@ -3,7 +3,9 @@ process reached over Zenoh.
 
 Subscribers decode on Zenoh's thread and hand values to the runtime's ports only through
 `loop.call_soon_threadsafe`; wheel commands are published at once. The plant's liveliness
-token (alive/plant) drives `link_ok`; this side holds alive/runtime for the plant.
+token (alive/plant/<zid>) drives `link_ok`; this side holds alive/runtime/<zid>. Every
+token carries its session's id, so `conflicts()` can say when another runtime drives
+the same robot ("runtime") or two plants claim it ("plant").
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -20,7 +23,7 @@ from virgort.errors import TransportError
 from virgort.messages import WheelCommand
 from virgort.runtime.plant import PlantPorts
 from virgort.transport import codec
-from virgort.transport.keys import RobotKeys
+from virgort.transport.keys import RobotKeys, token_owner
 
 log = logging.getLogger(__name__)
 
@@ -33,6 +36,9 @@ class ZenohPlant:
         self.keys = RobotKeys(robot_id)
         self._session = session
         self._plant_alive = False
+        self._lock = threading.Lock()
+        self._plants: set[str] = set()  # owners of live alive/plant tokens
+        self._runtimes: set[str] = set()  # owners of live alive/runtime tokens, ours excluded
         self._on_link_change = on_link_change
         self._loop: asyncio.AbstractEventLoop | None = None
         self.counters: dict[str, int] = {
@@ -43,7 +49,11 @@ class ZenohPlant:
             self._pub_wheels = session.declare_publisher(
                 self.keys.wheels, express=True,
                 congestion_control=zenoh.CongestionControl.DROP)
-            self._token = session.liveliness().declare_token(self.keys.alive_runtime)
+            self.owner = str(session.zid())
+            self._token = session.liveliness().declare_token(
+                self.keys.runtime_token(self.owner))
+            self._runtime_sub = session.liveliness().declare_subscriber(
+                self.keys.alive_runtime, self._on_runtime_live, history=True)
         except zenoh.ZError as exc:
             raise TransportError(f"zenoh plant {robot_id}: {exc}") from exc
 
@@ -51,7 +61,28 @@ class ZenohPlant:
         return self._plant_alive
 
     def conflicts(self) -> tuple[str, ...]:
-        return ()
+        """"runtime" while another runtime's token for this robot is alive, "plant"
+        while more than one plant's is: either way two parties claim one robot."""
+        with self._lock:
+            out = ("runtime",) if self._runtimes else ()
+            return out + (("plant",) if len(self._plants) > 1 else ())
+
+    def _on_runtime_live(self, sample: zenoh.Sample) -> None:
+        owner = token_owner(str(sample.key_expr))
+        if owner == self.owner:
+            return
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._runtimes.add(owner)
+            else:
+                self._runtimes.discard(owner)
+            others = sorted(self._runtimes)
+        if sample.kind == zenoh.SampleKind.PUT:
+            log.warning("robot %s: another runtime is alive (%s); holding the robot",
+                        self.keys.robot_id, owner or "unnamed")
+        else:
+            log.warning("robot %s: runtime %s gone; other runtimes: %s", self.keys.robot_id,
+                        owner or "unnamed", others or "none")
 
     def command_wheels(self, cmd: WheelCommand) -> None:
         try:
@@ -112,7 +143,19 @@ class ZenohPlant:
                     s.undeclare()
 
     def _on_live(self, sample: zenoh.Sample) -> None:
-        alive = sample.kind == zenoh.SampleKind.PUT
+        owner = token_owner(str(sample.key_expr))
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._plants.add(owner)
+            else:
+                self._plants.discard(owner)
+            alive = bool(self._plants)
+            several = len(self._plants) > 1
+        if several:
+            log.warning("robot %s: %d plants alive; holding the robot", self.keys.robot_id,
+                        len(self._plants))
+        if alive == self._plant_alive:
+            return
         # A plain bool store is atomic; readers on the loop thread see it next tick.
         self._plant_alive = alive
         self.counters["link_changes"] += 1
@@ -122,6 +165,6 @@ class ZenohPlant:
                 self._loop.call_soon_threadsafe(self._on_link_change, alive)
 
     def close(self) -> None:
-        for e in (self._token, self._pub_wheels):
+        for e in (self._token, self._runtime_sub, self._pub_wheels):
             with contextlib.suppress(zenoh.ZError):
                 e.undeclare()

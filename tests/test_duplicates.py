@@ -1,0 +1,116 @@
+"""A2/A8: one robot, one runtime, one plant. Real processes (and, for the race, two
+runtimes on two Zenoh sessions in this process) on loopback: a second `virgort run` for
+a robot refuses to start; two runtimes that start together both hold the robot until one
+is gone; two plants for one robot hold it too."""
+
+from __future__ import annotations
+
+import asyncio
+import subprocess
+import sys
+import time
+
+import pytest
+
+from tests.test_zenoh_cli import ROOT, Watch, _start_mission, _wait
+from tests.test_zenoh_cli import procs  # noqa: F401 - the fixture
+from virgort.config import ZenohConfig, load_config
+from virgort.runtime.clock import MonotonicClock
+from virgort.runtime.runtime import Runtime
+from virgort.transport import client
+from virgort.transport.session import open_session
+from virgort.transport.zenoh_plant import ZenohPlant
+
+pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
+
+
+def _status(p) -> dict:
+    with p.session() as s:
+        return client.data_or_raise(client.call(s, p.robot, "status", timeout_s=5.0))
+
+
+def test_second_runtime_for_one_robot_refuses_to_start(procs):
+    p = procs()
+    with p.session() as s:
+        w = Watch(s, p.robot)
+        assert _wait(lambda: any(a for _, a in w.runtime_alive), 15), "runtime never came up"
+        second = subprocess.run(
+            [sys.executable, "-m", "virgort", "run", "--robot", p.robot, *p.common],
+            cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert second.returncode == 2, second.stderr
+    assert "robot r1 already has a runtime" in second.stderr
+    assert "Traceback" not in second.stderr
+    assert p.procs["run"].poll() is None, "the first runtime must keep running"
+
+
+def test_two_runtimes_racing_both_hold_until_one_is_gone(procs):
+    """The start-up check cannot catch two runtimes starting at the same instant: two
+    ZenohPlants on two sessions stand in for them (the check skipped)."""
+    p = procs()
+    cfg = load_config(None, ["safety.sensor_max_age_s=0.3", "safety.pose_max_age_s=0.3",
+                             "safety.wheels_max_age_s=0.3", "safety.recover_s=0.3"])
+    hub = f"tcp/127.0.0.1:{p.port}"
+    zc = ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,))
+    with p.session() as s:
+        w = Watch(s, p.robot)
+        _start_mission(p, w)  # the process runtime drives the robot
+
+        async def main() -> tuple[dict, dict, dict]:
+            with open_session(zc) as sb:
+                plant = ZenohPlant(sb, p.robot)
+                rt = Runtime(cfg, plant, MonotonicClock())
+                task = asyncio.create_task(rt.run())
+                try:
+                    t0 = time.monotonic()
+                    while "conflict:runtime" not in (rt.safe_stop or ""):
+                        assert time.monotonic() - t0 < 10, rt.status()
+                        await asyncio.sleep(0.02)
+                    # Both sides hold: this one and the process runtime.
+                    t0 = time.monotonic()
+                    while "conflict:runtime" not in str(
+                            (await asyncio.to_thread(_status, p)).get("safe_stop")):
+                        assert time.monotonic() - t0 < 10
+                        await asyncio.sleep(0.05)
+                    await asyncio.sleep(0.5)  # long enough to brake to zero
+                    ours = rt.status()
+                    theirs = await asyncio.to_thread(_status, p)
+                finally:
+                    rt.shutdown()
+                    await task
+                    plant.close()
+            # This one is gone: the process runtime lifts its hold.
+            t0 = time.monotonic()
+            while True:
+                after = await asyncio.to_thread(_status, p)
+                if not after.get("conflicts"):
+                    break
+                assert time.monotonic() - t0 < 10, after
+                await asyncio.sleep(0.1)
+            return ours, theirs, after
+
+        ours, theirs, after = asyncio.run(main())
+        # The hold lifted, the mission carries on.
+        assert _wait(w.moving, 10), "robot never moved again"
+    for st in (ours, theirs):
+        assert "conflict:runtime" in str(st["safe_stop"]), st
+        assert st["wheels"] == {"left_mps": 0.0, "right_mps": 0.0}, st
+    assert after["conflicts"] == [], after
+
+
+def test_two_plants_for_one_robot_hold_it(procs):
+    p = procs()
+    with p.session() as s:
+        w = Watch(s, p.robot)
+        assert _wait(lambda: any(a for _, a in w.runtime_alive), 15)
+        p.start("sim2", ["sim", "--robot", p.robot])
+        t0 = time.monotonic()
+        while "conflict:plant" not in str(_status(p).get("safe_stop")):
+            assert time.monotonic() - t0 < 15, _status(p)
+            time.sleep(0.1)
+        r = p.cmd("goto", "0.5", "0.0")
+        assert r.returncode == 2 and "held" in r.stdout + r.stderr, r.stdout + r.stderr
+        time.sleep(1.0)
+        assert not w.moving()
+        st = _status(p)
+        assert "plant" in st["conflicts"] and st["wheels"] == {"left_mps": 0.0,
+                                                               "right_mps": 0.0}, st
