@@ -114,3 +114,63 @@ def test_two_plants_for_one_robot_hold_it(procs):
         st = _status(p)
         assert "plant" in st["conflicts"] and st["wheels"] == {"left_mps": 0.0,
                                                                "right_mps": 0.0}, st
+
+
+# ---------------------------------------------------------------------------
+# A6: --robot wins over a scenario's [set] robot_id; one process serves an id once
+
+SETRID = '[[waypoints]]\nx_m = 0.3\ny_m = 0.0\n[set]\nrobot_id = "r2"\n'
+
+
+def _first_lines(argv: list[str], want: list[str], tmp_path, timeout: float = 30.0) -> str:
+    """Start `virgort ARGV`, wait until each of `want` is on its stderr, SIGINT it."""
+    import os
+    import signal
+
+    log = tmp_path / f"err-{argv[0]}.log"
+    with log.open("w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "virgort", *argv], cwd=ROOT,
+                                stdout=subprocess.DEVNULL, stderr=err, text=True)
+        try:
+            assert _wait(lambda: all(w in log.read_text() for w in want)
+                         or proc.poll() is not None, timeout)
+        finally:
+            if proc.poll() is None:
+                os.kill(proc.pid, signal.SIGINT)
+            proc.wait(15)
+    return log.read_text()
+
+
+@pytest.mark.parametrize("robots", [["r1"], ["r1", "r3"]])
+def test_run_robot_flag_wins_over_scenario_set(tmp_path, robots):
+    from virgort.transport.session import free_tcp_port
+
+    sc = tmp_path / "setrid2.toml"
+    sc.write_text(SETRID)
+    common = ["--set", f'zenoh.discovery_endpoint="tcp/127.0.0.1:{free_tcp_port()}"']
+    argv = ["run", *[w for r in robots for w in ("--robot", r)], "--scenario", str(sc),
+            *common]
+    err = _first_lines(argv, [f"robot {r} up" for r in robots], tmp_path)
+    for r in robots:
+        assert f"robot {r} up" in err, err
+    assert "robot r2 up" not in err, err
+
+
+def test_sim_robot_flag_wins_over_scenario_set(tmp_path):
+    from virgort.transport.session import free_tcp_port
+
+    sc = tmp_path / "setrid2.toml"
+    sc.write_text(SETRID)
+    common = ["--set", f'zenoh.discovery_endpoint="tcp/127.0.0.1:{free_tcp_port()}"']
+    err = _first_lines(["sim", "--robot", "r1", "--scenario", str(sc), *common],
+                       ["serving"], tmp_path)
+    assert "virgort sim: serving r1\n" in err, err
+
+
+@pytest.mark.parametrize("cmd", ["run", "sim"])
+def test_duplicate_robot_ids_refused(cmd):
+    r = subprocess.run([sys.executable, "-m", "virgort", cmd, "--robot", "r1", "--robot",
+                        "r1"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert "r1 given twice" in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr

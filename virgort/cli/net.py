@@ -130,11 +130,15 @@ def _build_world(cfg: VirgoConfig, robots: list[str] | None,
             cfg = with_overrides(cfg, {"robot_id": robots[0]})
         sc = load_scenario(scenario, cfg)
         cfg = sc.config(cfg)
+        if robots:  # ... even over the scenario's own [set] robot_id
+            cfg = with_overrides(cfg, {"robot_id": robots[0]})
+        _refuse_duplicates(list(robots or []))
         world = sc.build_world(cfg)
         extra = [r for r in robots or [] if r not in world.robots]
         for i, rid in enumerate(extra):
             world.add_robot(rid, 0.0, -0.15 * (i + 1), 0.0)
         return cfg, world
+    _refuse_duplicates(list(robots or []))
     world = SimWorld(cfg)
     for i, rid in enumerate(robots or [cfg.robot_id]):
         # Side by side, 15 cm apart: far enough not to touch, near enough to sense.
@@ -204,10 +208,16 @@ async def _sim_main(cfg: VirgoConfig, zc: Any, world: Any, robots: list[str],
 # run
 
 
+def _refuse_duplicates(ids: list[str]) -> None:
+    """One process must not serve a robot twice (checked after every override)."""
+    twice = sorted({r for r in ids if ids.count(r) > 1})
+    if twice:
+        raise CommandError("bad_request", f"robot id {', '.join(twice)} given twice "
+                           f"(robots: {', '.join(ids)})", field="robot")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     robots = args.robot or [None]
-    if len(set(robots)) != len(robots):
-        raise CommandError("bad_request", f"--robot given twice: {robots}", field="robot")
     cfgs = []
     for robot in robots:
         cfg = _robot_cfg(args, robot)
@@ -215,7 +225,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             from virgort.sim.scenario import load_scenario
 
             cfg = load_scenario(args.scenario, cfg).config(cfg)
+            if robot:  # --robot on the command line wins over the scenario's [set]
+                cfg = with_overrides(cfg, {"robot_id": robot})
         cfgs.append(cfg)
+    _refuse_duplicates([c.robot_id for c in cfgs])
     zc = zenoh_config_from_args(cfgs[0].zenoh, args)
     return int(_run_loop(_run_main(cfgs, zc)) or 0)
 
