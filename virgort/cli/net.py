@@ -20,11 +20,13 @@ from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, config_from_args,
 from virgort.config import VirgoConfig, with_overrides
 from virgort.errors import CommandError, VirgortError
 from virgort.transport import client
+from virgort.transport.commands import PRIORITY_VERBS
 from virgort.transport.session import add_session_args, open_session, zenoh_config_from_args
 
 log = logging.getLogger("virgort.net")
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+STARTUP_QUERY_S = 1.0  # how long `virgort run` asks who else runs its robot
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -128,11 +130,15 @@ def _build_world(cfg: VirgoConfig, robots: list[str] | None,
             cfg = with_overrides(cfg, {"robot_id": robots[0]})
         sc = load_scenario(scenario, cfg)
         cfg = sc.config(cfg)
+        if robots:  # ... even over the scenario's own [set] robot_id
+            cfg = with_overrides(cfg, {"robot_id": robots[0]})
+        _refuse_duplicates(list(robots or []))
         world = sc.build_world(cfg)
         extra = [r for r in robots or [] if r not in world.robots]
         for i, rid in enumerate(extra):
             world.add_robot(rid, 0.0, -0.15 * (i + 1), 0.0)
         return cfg, world
+    _refuse_duplicates(list(robots or []))
     world = SimWorld(cfg)
     for i, rid in enumerate(robots or [cfg.robot_id]):
         # Side by side, 15 cm apart: far enough not to touch, near enough to sense.
@@ -202,10 +208,16 @@ async def _sim_main(cfg: VirgoConfig, zc: Any, world: Any, robots: list[str],
 # run
 
 
+def _refuse_duplicates(ids: list[str]) -> None:
+    """One process must not serve a robot twice (checked after every override)."""
+    twice = sorted({r for r in ids if ids.count(r) > 1})
+    if twice:
+        raise CommandError("bad_request", f"robot id {', '.join(twice)} given twice "
+                           f"(robots: {', '.join(ids)})", field="robot")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     robots = args.robot or [None]
-    if len(set(robots)) != len(robots):
-        raise CommandError("bad_request", f"--robot given twice: {robots}", field="robot")
     cfgs = []
     for robot in robots:
         cfg = _robot_cfg(args, robot)
@@ -213,7 +225,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             from virgort.sim.scenario import load_scenario
 
             cfg = load_scenario(args.scenario, cfg).config(cfg)
+            if robot:  # --robot on the command line wins over the scenario's [set]
+                cfg = with_overrides(cfg, {"robot_id": robot})
         cfgs.append(cfg)
+    _refuse_duplicates([c.robot_id for c in cfgs])
     zc = zenoh_config_from_args(cfgs[0].zenoh, args)
     return int(_run_loop(_run_main(cfgs, zc)) or 0)
 
@@ -261,11 +276,36 @@ async def _serve_robot(session: Any, cfg: VirgoConfig, loop: asyncio.AbstractEve
                 e.close()
 
 
+def _live_runtimes(session: Any, robot_id: str, timeout_s: float) -> list[str]:
+    """Keys of the runtime liveliness tokens alive for `robot_id` now."""
+    from virgort.transport.keys import RobotKeys
+
+    found = []
+    try:
+        for reply in session.liveliness().get(RobotKeys(robot_id).alive_runtime,
+                                              timeout=timeout_s):
+            if reply.ok is not None:
+                found.append(str(reply.ok.key_expr))
+    except Exception as exc:  # zenoh.ZError; the conflict check in the loop still holds
+        log.warning("run: liveliness query for %s failed: %s", robot_id, exc)
+    return found
+
+
 async def _run_main(cfgs: list[VirgoConfig], zc: Any) -> int:
     loop = asyncio.get_running_loop()
     session = open_session(zc)
     runtimes: list[Any] = []
     try:
+        # One runtime per robot: refuse to start beside a live one. (Two starting at
+        # the same instant both pass this; each then sees the other's token and holds
+        # the robot in a `conflict:runtime` safe stop until one is gone.)
+        for cfg in cfgs:
+            live = await loop.run_in_executor(None, _live_runtimes, session, cfg.robot_id,
+                                              STARTUP_QUERY_S)
+            if live:
+                sys.stderr.write(f"virgort run: error: robot {cfg.robot_id} already has a "
+                                 f"runtime ({', '.join(live)}); stop it first\n")
+                return EXIT_USAGE
         def on_signal() -> None:
             log.warning("run: stop signal; stopping the wheels and exiting")
             for rt in runtimes:
@@ -329,13 +369,15 @@ def _request(verb: str, rest: list[str]) -> tuple[str, Any]:
 def _call_retrying(session: Any, rid: str, verb: str, body: Any, raw: bytes | None,
                    timeout_s: float) -> dict:
     """One command; while nobody answers yet (routes still forming just after the session
-    opened), ask again until `timeout_s`. An empty answer means it was not delivered."""
+    opened), ask again until `timeout_s`. An empty answer means it was not delivered.
+    `estop` and `stop` are also asked again while the answer is `busy` (an older runtime
+    rate-limits them with everything else): a stop must get through."""
     t0 = time.monotonic()
     deadline = t0 + timeout_s
     while True:
         left = deadline - time.monotonic()
         try:
-            return client.call(session, rid, verb, body, raw=raw, timeout_s=max(0.2, left))
+            reply = client.call(session, rid, verb, body, raw=raw, timeout_s=max(0.2, left))
         except CommandError as exc:
             if time.monotonic() + 0.1 >= deadline:
                 if exc.code != "internal":
@@ -345,6 +387,11 @@ def _call_retrying(session: Any, rid: str, verb: str, body: Any, raw: bytes | No
                     f"{time.monotonic() - t0:.1f} s (runtime not running, or access denied)"
                 ) from exc
             time.sleep(0.1)
+            continue
+        busy = not reply.get("ok") and (reply.get("error") or {}).get("code") == "busy"
+        if not (busy and verb in PRIORITY_VERBS) or time.monotonic() + 0.02 >= deadline:
+            return reply
+        time.sleep(0.02)
 
 
 def _print_reply(reply: dict, as_json: bool) -> None:
