@@ -93,3 +93,13 @@ def test_failures_dir_that_is_a_file_is_one_line(tmp_path) -> None:
     res = virgort("batch", str(SCEN / "paper_right.toml"), "--runs", "1", "--failures", str(f))
     assert res.returncode == 2 and "--failures" in res.stderr and "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_reproducible_toml_keeps_a_cruise_speed_set_back_to_the_default() -> None:
+    """fast_approach's [robot] cruises at 6 cm/s; `--set controller.cruise_speed_mps=0.03`
+    (the built-in default) must still win in the written file."""
+    scen = load_scenario(SCEN / "fast_approach.toml")
+    cfg = scenario_config(scen, overrides=["controller.cruise_speed_mps=0.03"])
+    assert cfg.controller.cruise_speed_mps == VirgoConfig().controller.cruise_speed_mps
+    again = parse_scenario(tomllib.loads(reproducible_toml(scen, cfg)))
+    assert again.config(VirgoConfig()).controller.cruise_speed_mps == 0.03

@@ -100,7 +100,8 @@ def test_set_value_and_section_clash_is_one_line(tmp_path, order: int) -> None:
     a, b = 'detector = 5\n', '"detector.threshold_ut" = 30.0\n'
     p = tmp_path / "s.toml"
     p.write_text(WP + "[set]\n" + (a + b if order == 0 else b + a))
-    one_line_error(virgort("scenario", str(p)), str(p), "set.detector")
+    one_line_error(virgort("scenario", str(p)), str(p), "set.detector",
+                   "as a value and as a section")
 
 
 def test_scenario_seed_minus_one_is_one_line(tmp_path) -> None:
