@@ -148,6 +148,7 @@ def test_config_check_accepts_shipped_scenarios(path: Path) -> None:
 
 @pytest.mark.parametrize(("text", "field"), [
     (WP + box(0.0, 0.0), "robot"),
+    ('name = "x"\n[robot]\nx_m = 0.0\n', None),  # a scenario without waypoints
     (WP + '[set]\n"magnets.magnet" = "nosuch"\n', "set.magnets.magnet"),
     (WP + "[sim]\nseed = -1\n", "sim.seed"),
 ])
@@ -155,7 +156,7 @@ def test_config_check_validates_scenarios_as_the_run_does(tmp_path, text, field)
     p = tmp_path / "s.toml"
     p.write_text(text)
     res = virgort("config", "check", str(p))
-    one_line_error(res, str(p), field)
+    one_line_error(res, str(p), field or "no waypoints")
     assert res.stderr.startswith("invalid: ")
 
 

@@ -21,8 +21,9 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     check = csub.add_parser(
         "check", parents=parents, help="validate a config or scenario file",
         description="Validate FILE as the commands would, without running anything. A file "
-        "with [[waypoints]], [[robots]] or [[obstacles]] is a scenario: it is checked over "
-        "the effective config (--config, its [set], --set), layout included.",
+        "with [[waypoints]], [[robots]], [[obstacles]], [set], name or description is a "
+        "scenario: it is checked over the effective config (--config, its [set], --set), "
+        "layout included.",
     )
     check.add_argument("file", help="TOML config or scenario file to validate")
     check.set_defaults(func=_check)
@@ -37,7 +38,8 @@ def _show(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-SCENARIO_TABLES = ("waypoints", "robots", "obstacles")
+# Top-level keys only a scenario has (a config has none of them).
+SCENARIO_TABLES = ("waypoints", "robots", "obstacles", "set", "name", "description")
 
 
 def _check(args: argparse.Namespace) -> int:
