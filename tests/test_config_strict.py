@@ -182,3 +182,45 @@ def test_config_check_refuses_what_the_commands_refuse(tmp_path) -> None:
 def test_seed_minus_one_on_a_scenario_run_is_one_line() -> None:
     one_line_error(virgort("scenario", str(PAPER), "--set", "sim.seed=-1"), "sim.seed")
 
+
+
+@pytest.mark.zenoh
+@pytest.mark.slow
+def test_config_set_over_zenoh_is_strict() -> None:
+    """A5 end to end: a real `virgort run` on a private loopback endpoint refuses
+    `config.set` values of the wrong type or beyond their bound (bad_request naming the
+    field, exit 2), keeps its value, and still takes a good one."""
+    import json
+    import os
+    import signal
+
+    from virgort.transport.session import free_tcp_port
+
+    common = ["--set", f'zenoh.discovery_endpoint="tcp/127.0.0.1:{free_tcp_port()}"']
+    run = subprocess.Popen([sys.executable, "-m", "virgort", "run", "--robot", "r1", *common],
+                           cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def cmd(*words: str) -> subprocess.CompletedProcess[str]:
+        # A generous reply timeout: the machine is shared and loaded.
+        return virgort("cmd", "--robot", "r1", *words, *common, "--set",
+                       "commands.reply_timeout_s=15", timeout=120)
+
+    try:
+        first = cmd("config", "--json")  # `cmd` retries until the runtime answers
+        assert first.returncode == 0, first.stderr
+        for body, field in [({"controller.cruise_speed_mps": "0.04"}, "cruise_speed_mps"),
+                            ({"avoidance.stability_speed_mps": True}, "stability_speed_mps"),
+                            ({"avoidance.enabled": 0}, "avoidance.enabled"),
+                            ({"detector.threshold_ut": 1e300}, "threshold_ut"),
+                            ({"controller.waypoint_zone_m": 1000}, "waypoint_zone_m")]:
+            res = cmd("call", "config", "--payload", json.dumps({"set": body}))
+            assert res.returncode == 2 and res.stdout, (body, res.stdout, res.stderr)
+            err = json.loads(res.stdout)["error"]
+            assert err["code"] == "bad_request" and field in err["field"], err
+        now = json.loads(cmd("config", "--json").stdout)
+        assert now["data"] == json.loads(first.stdout)["data"]
+        ok = cmd("config", "controller.cruise_speed_mps=0.04", "--json")
+        assert json.loads(ok.stdout)["data"]["controller.cruise_speed_mps"] == 0.04
+    finally:
+        os.kill(run.pid, signal.SIGINT)
+        run.wait(timeout=30)
