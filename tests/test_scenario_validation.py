@@ -57,6 +57,9 @@ LAYOUTS = [
      "robots.1.waypoints.0", "without contact"),
     ('[[robots]]\nid = "parked0"\nwaypoints = [{x_m = 1.0, y_m = 0.0}]\n'
      '[[obstacles]]\nkind = "robot"\nx_m = 0.5\ny_m = 0.5\n', "robots.0.id", "parked0"),
+    ('[[robots]]\nid = "a"\nwaypoints = [{x_m = 1.0, y_m = 0.0}]\n'
+     '[[robots]]\nid = "b"\ny_m = 0.3\ncruise_speed_mps = 1e9\n'
+     'waypoints = [{x_m = 1.0, y_m = 0.3}]\n', "robots.1.cruise_speed_mps", "above the motors"),
 ]
 
 

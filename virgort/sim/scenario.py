@@ -159,7 +159,9 @@ class Scenario(_Model):
     def check_layout(self, cfg: VirgoConfig, *, source: str | None = None) -> None:
         """Refuse a layout that can only fail: a robot starting in (or within its shell
         radius of) an obstacle or another robot, a waypoint no shell can get to, a robot
-        id that is a parked robot's. `cfg` gives the shell radius and the single robot's id.
+        id that is a parked robot's; and each robot's own cruise speed must fit `cfg`
+        (the run applies it over `cfg`). `cfg` is the final config: it gives the shell
+        radius, the motors' limits and the single robot's id.
         """
         src = source or self.name or "scenario"
         r = cfg.robot.shell_radius_m
@@ -174,6 +176,13 @@ class Scenario(_Model):
                     field=f"robots.{i}.id" if multi else "robot_id")
         for i, plan in enumerate(plans):
             where = f"robots.{i}" if multi else "robot"
+            if multi and plan.cruise_speed_mps is not None:
+                try:
+                    with_overrides(cfg, {"controller": {"cruise_speed_mps":
+                                                        plan.cruise_speed_mps}})
+                except ConfigError as exc:
+                    raise ScenarioError(bare_message(exc), source=src,
+                                        field=f"{where}.cruise_speed_mps") from exc
             self._clear(plan.x_m, plan.y_m, r, src, where, "the start", "")
             wpre = f"robots.{i}.waypoints" if multi else "waypoints"
             for j, w in enumerate(plan.waypoints):
