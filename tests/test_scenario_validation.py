@@ -57,6 +57,9 @@ LAYOUTS = [
      "robots.1.waypoints.0", "without contact"),
     ('[[robots]]\nid = "parked0"\nwaypoints = [{x_m = 1.0, y_m = 0.0}]\n'
      '[[obstacles]]\nkind = "robot"\nx_m = 0.5\ny_m = 0.5\n', "robots.0.id", "parked0"),
+    ('[[robots]]\nid = "a"\nwaypoints = [{x_m = 1.0, y_m = 0.0}]\n'
+     '[[robots]]\nid = "b"\ny_m = 0.3\ncruise_speed_mps = 1e9\n'
+     'waypoints = [{x_m = 1.0, y_m = 0.3}]\n', "robots.1.cruise_speed_mps", "above the motors"),
 ]
 
 
@@ -100,7 +103,8 @@ def test_set_value_and_section_clash_is_one_line(tmp_path, order: int) -> None:
     a, b = 'detector = 5\n', '"detector.threshold_ut" = 30.0\n'
     p = tmp_path / "s.toml"
     p.write_text(WP + "[set]\n" + (a + b if order == 0 else b + a))
-    one_line_error(virgort("scenario", str(p)), str(p), "set.detector")
+    one_line_error(virgort("scenario", str(p)), str(p), "set.detector",
+                   "as a value and as a section")
 
 
 def test_scenario_seed_minus_one_is_one_line(tmp_path) -> None:
@@ -147,6 +151,7 @@ def test_config_check_accepts_shipped_scenarios(path: Path) -> None:
 
 @pytest.mark.parametrize(("text", "field"), [
     (WP + box(0.0, 0.0), "robot"),
+    ('name = "x"\n[robot]\nx_m = 0.0\n', None),  # a scenario without waypoints
     (WP + '[set]\n"magnets.magnet" = "nosuch"\n', "set.magnets.magnet"),
     (WP + "[sim]\nseed = -1\n", "sim.seed"),
 ])
@@ -154,7 +159,7 @@ def test_config_check_validates_scenarios_as_the_run_does(tmp_path, text, field)
     p = tmp_path / "s.toml"
     p.write_text(text)
     res = virgort("config", "check", str(p))
-    one_line_error(res, str(p), field)
+    one_line_error(res, str(p), field or "no waypoints")
     assert res.stderr.startswith("invalid: ")
 
 
