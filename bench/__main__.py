@@ -1,6 +1,7 @@
 """`python -m bench [--quick] [--json FILE] [--only SECTION …]`: every benchmark, each
 beside the limit (or peer) it should approach, measured in the same run; writes
-docs/performance.md (unless --no-doc) and the raw figures as JSON.
+docs/performance.md (unless --no-doc; with --quick only to a --doc FILE asked for) and
+the raw figures as JSON.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "performance.md"
 
 
 def _sections() -> dict[str, Callable[[bool], dict[str, Any]]]:
@@ -197,18 +199,33 @@ def render(res: dict[str, Any], notes: str) -> str:
     return "\n".join(lines)
 
 
+def doc_path(args: argparse.Namespace) -> Path | None:
+    """Where the report goes: --doc if given; else docs/performance.md for a full run or a
+    re-render, and nowhere for a --quick smoke run (its figures must not replace the
+    committed ones by accident)."""
+    if args.no_doc:
+        return None
+    if args.doc:
+        return Path(args.doc)
+    return None if args.quick and not args.render else DOC
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench", description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="short windows (a smoke run)")
+    p.add_argument("--quick", action="store_true",
+                   help="short windows (a smoke run; writes a report only with --doc)")
     p.add_argument("--json", metavar="FILE", help="write every figure as JSON here")
     p.add_argument("--only", action="append", metavar="SECTION", help="run only these")
-    p.add_argument("--no-doc", action="store_true", help="do not write docs/performance.md")
-    p.add_argument("--doc", default=str(ROOT / "docs" / "performance.md"), metavar="FILE")
+    p.add_argument("--no-doc", action="store_true", help="write no report")
+    p.add_argument("--doc", default=None, metavar="FILE",
+                   help="the report (default docs/performance.md, except with --quick)")
     p.add_argument("--render", metavar="JSON", help="only re-render the doc from saved figures")
     args = p.parse_args(argv)
+    doc = doc_path(args)
     if args.render:
         res = json.loads(Path(args.render).read_text())
-        Path(args.doc).write_text(render(res, _notes()))
+        if doc is not None:
+            doc.write_text(render(res, _notes()))
         return 0
     sections = _sections()
     chosen = args.only or list(sections)
@@ -233,8 +250,9 @@ def main(argv: list[str] | None = None) -> int:
                    "failed": failed}
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1, default=str))
-    if not args.no_doc:
-        Path(args.doc).write_text(render(res, _notes()))
+    if doc is not None:
+        doc.write_text(render(res, _notes()))
+        sys.stderr.write(f"bench: report written to {doc}\n")
     for name in failed:
         sys.stderr.write(f"bench: {name} FAILED: {res[name]['error']}\n")
     return 1 if failed else 0
