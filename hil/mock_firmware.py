@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import json
 import os
 import select
@@ -48,6 +49,7 @@ class PtyPort:
 
     def __init__(self, link: str | None):
         self._tmpdir: str | None = None
+        self._linked = False
         self.path = link or ""
         self.fd: int | None = None
         self._slave: int | None = None
@@ -56,6 +58,9 @@ class PtyPort:
         if not self.path:
             self._tmpdir = tempfile.mkdtemp(prefix="virgo-mock-")
             self.path = str(Path(self._tmpdir) / "tty")
+        if os.path.lexists(self.path) and not os.path.islink(self.path):
+            # Ours to replace is a stale symlink, never somebody's file.
+            raise OSError(errno.EEXIST, "exists and is not a symlink")
         master, slave = os.openpty()
         # Raw at once: with the default line discipline our own frames would echo back.
         tty.setraw(slave)
@@ -68,9 +73,11 @@ class PtyPort:
         except OSError:
             self.close()
             raise
+        self._linked = True
 
     def close(self) -> None:
-        if self.path:
+        if self._linked:  # only the symlink we made, never a file that was there
+            self._linked = False
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(self.path)
         for fd in (self.fd, self._slave):

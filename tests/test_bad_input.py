@@ -11,12 +11,15 @@ fix lands and their mark must then go.
 
 from __future__ import annotations
 
+import argparse
 import random
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from virgort.cli.common import ranged
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "config" / "scenarios" / "paper_right.toml")
@@ -87,6 +90,7 @@ CASES = [
     ("fw --port /nonexistent", "--port"),
     ("fw --port {file}", "--port"),
     ("fw --link /nonexistent/dir/tty", "--link"),
+    ("fw --link {file}", "--link"),
     # -- files and overrides: fixed by config (read_toml, sim.seed range, scenario [set])
     # fixed by config
     _other("config", "virgort config check {garbage}", "garbage.toml"),
@@ -168,6 +172,7 @@ def _argv(row: str | list, files: dict[str, str]) -> list[str | bytes]:
     return [sys.executable, *head, *words[1:]]
 
 
+@pytest.mark.slow  # ~65 interpreter start-ups: minutes on a loaded machine
 @pytest.mark.parametrize(("row", "names"), CASES, ids=[_ids(c) for c in CASES])
 def test_bad_input_is_refused_in_one_line(row, names, files) -> None:
     """Exit 2 at start-up, one short stderr line naming the culprit, no traceback."""
@@ -185,8 +190,44 @@ def test_bad_input_is_refused_in_one_line(row, names, files) -> None:
     assert names in lines[0] and "error" in lines[0], lines[0]
     assert len(lines[0]) <= 400, lines[0]
     assert out == "", f"something ran before the refusal: {out[:500]}"
+    gone = [k for k in ("garbage", "bom", "latin1", "file") if not Path(files[k]).is_file()]
+    assert gone == [], f"bad input destroyed {gone}"
 
 
+@pytest.mark.parametrize(
+    ("kind", "lo", "hi", "lo_open", "text", "result"),
+    [
+        (float, 0, None, True, "0.5", 0.5),
+        (float, 0, None, True, "0", "must be a finite number > 0 (got 0)"),
+        (float, 0, None, False, "0", 0.0),
+        (float, 0, None, False, "-1e-9", "must be a finite number ≥ 0 (got -1e-9)"),
+        (float, 0, None, False, "nan", "must be a finite number ≥ 0 (got nan)"),
+        (float, None, None, False, "inf", "must be a finite number (got inf)"),
+        (float, None, None, False, "-inf", "must be a finite number (got -inf)"),
+        (float, 0.0, 1.0, False, "1", 1.0),
+        (float, 0.0, 1.0, False, "1.5", "must be a finite number in [0, 1] (got 1.5)"),
+        (float, 0.0, 1.0, False, "x", "must be a finite number in [0, 1] (got 'x')"),
+        (int, 300, 4_000_000, False, "300", 300),
+        (int, 300, 4_000_000, False, "1", "must be an integer in [300, 4000000] (got 1)"),
+        (int, 300, 4_000_000, False, "9600.0", "must be an integer in [300, 4000000] "
+                                               "(got '9600.0')"),
+        (int, 0, None, False, "-1", "must be an integer ≥ 0 (got -1)"),
+    ],
+)
+def test_ranged_accepts_and_refuses(kind, lo, hi, lo_open, text, result) -> None:
+    """The shared argparse type: a value in range comes back parsed; anything else is an
+    ArgumentTypeError saying the rule and the value."""
+    parse = ranged(kind, lo, hi, lo_open=lo_open)
+    if isinstance(result, str):
+        with pytest.raises(argparse.ArgumentTypeError) as exc:
+            parse(text)
+        assert str(exc.value) == result
+    else:
+        value = parse(text)
+        assert value == result and type(value) is kind
+
+
+@pytest.mark.slow
 def test_the_error_line_reads_flag_then_rule_then_value() -> None:
     """The shared range helper's wording: `PROG: error: --flag: must be … (got VALUE)`."""
     r = subprocess.run([sys.executable, "-m", "virgort", "sim", "--duration", "-1"],
