@@ -4,6 +4,7 @@ The development tools still run from a checkout."""
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -28,14 +29,19 @@ def test_package_data_patterns_all_match_files():
 def test_wheel_holds_only_the_virgort_namespace(tmp_path):
     """`pip wheel .` → top-level entries are `virgort/` and its dist-info, nothing else,
     and every module of the source tree is in it."""
+    # A clean copy: setuptools packs stale files left in an old build/ into the wheel.
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        "build", "*.egg-info", ".git", ".*cache", ".hypothesis", ".ci-venv", "__pycache__"))
+    out = tmp_path / "dist"
     r = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
-                        str(tmp_path), str(ROOT)], capture_output=True, text=True, timeout=600)
+                        str(out), str(src)], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    (wheel,) = tmp_path.glob("virgort-*.whl")
+    (wheel,) = out.glob("virgort-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     top = {n.split("/")[0] for n in names}
     assert {t for t in top if not t.endswith(".dist-info")} == {"virgort"}, sorted(top)
-    sources = {str(p.relative_to(ROOT)) for p in (ROOT / "virgort").rglob("*.py")}
+    sources = {str(p.relative_to(src)) for p in (src / "virgort").rglob("*.py")}
     assert sources <= set(names), sorted(sources - set(names))
 
 
