@@ -48,6 +48,7 @@ CASES = [
     ("virgort run --robot a/b", "robot_id"),
     # -- virgort bridge
     ("virgort bridge --robot a/b --serial /dev/null", "robot_id"),
+    (["virgort", "bridge", "--serial", ""], "--serial"),
     ("virgort bridge --baud 0 --serial /dev/null", "--baud"),
     ("virgort bridge --baud -5 --serial /dev/null", "--baud"),
     ("virgort bridge --baud 1 --serial /dev/null", "--baud"),

@@ -82,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
     port = args.serial or cfg.serial.port
     if not port:
-        log.error("no serial port: give --serial PORT or set serial.port")
+        sys.stderr.write("virgort bridge: error: --serial: no port given, and serial.port "
+                         "is empty\n")
         return EXIT_USAGE
     if args.robot is not None:  # validated as run and cmd do: robot_id is a config key
         cfg = with_overrides(cfg, {"robot_id": args.robot})
