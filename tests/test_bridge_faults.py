@@ -25,6 +25,7 @@ from virgort.transport.session import free_tcp_port, open_session
 from virgort.transport.zenoh_plant import ZenohPlant
 
 RETRY_S = 0.05  # serial.reconnect_s for these runs: many retries in a short window
+NOISE_BPS = 20_000  # random bytes a second: a 0x00 every ~256 ends one bad frame
 
 
 def _bridge(port: str, hub: str, robot: str) -> subprocess.Popen:
@@ -114,10 +115,15 @@ def test_noise_on_the_pty_is_a_framing_fault_and_a_lost_port_is_serial_down(tmp_
     noise = threading.Event()
 
     def make_noise() -> None:
+        """20 kB/s on average however late the thread is woken (~80 frame errors/s)."""
         rng = random.Random(3)
+        t0, sent = time.monotonic(), 0
         while noise.is_set():
-            with contextlib.suppress(OSError, TypeError):  # full, or closed under us
-                os.write(pty.fd, rng.randbytes(200))
+            n = int(NOISE_BPS * (time.monotonic() - t0)) - sent
+            if n > 0:
+                with contextlib.suppress(OSError, TypeError):  # full, or closed under us
+                    os.write(pty.fd, rng.randbytes(n))
+                sent += n
             time.sleep(0.01)
 
     noiser = threading.Thread(target=make_noise, daemon=True)
