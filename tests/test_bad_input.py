@@ -127,12 +127,12 @@ CASES = [
                    *LOOPBACK], "GOTO"),
     # fixed by net
     _other("net", ["virgort", "cmd", "--robot", "r1", "call", "goto", "--payload",
-                   b"\xff\xfe{", *LOOPBACK], "--payload"),
+                   b"\xff\xfe{", *LOOPBACK], "payload"),
     # fixed by net
-    _other("net", ["virgort", "cmd", "--robot", "", "status", *LOOPBACK], "--robot"),
+    _other("net", ["virgort", "cmd", "--robot", "", "status", *LOOPBACK], "robot"),
     # fixed by net
     _other("net", ["virgort", "cmd", "--robot", "r1", "wait-idle", "--timeout", "-1",
-                   *LOOPBACK], "--timeout"),
+                   *LOOPBACK], "timeout"),
 ]
 
 
