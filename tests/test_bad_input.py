@@ -12,7 +12,10 @@ fix lands and their mark must then go.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import random
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -178,14 +181,22 @@ def _argv(row: str | list, files: dict[str, str]) -> list[str | bytes]:
 def test_bad_input_is_refused_in_one_line(row, names, files) -> None:
     """Exit 2 at start-up, one short stderr line naming the culprit, no traceback."""
     argv = _argv(row, files)
+    # A session of its own: if the refusal is missing, whatever it started (a batch's
+    # worker pool) goes with it.
+    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
     try:
-        r = subprocess.run(argv, cwd=ROOT, capture_output=True, timeout=TIMEOUT_S)
-    except subprocess.TimeoutExpired as exc:
-        pytest.fail(f"still running after {exc.timeout:.0f} s: not refused at start-up")
-    err = r.stderr.decode("utf-8", "replace")
-    out = r.stdout.decode("utf-8", "replace")
+        raw_out, raw_err = proc.communicate(timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"still running after {TIMEOUT_S:.0f} s: not refused at start-up")
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+    err = raw_err.decode("utf-8", "replace")
+    out = raw_out.decode("utf-8", "replace")
     assert "Traceback" not in err, err[-2000:]
-    assert r.returncode == 2, (r.returncode, err[-1000:])
+    assert proc.returncode == 2, (proc.returncode, err[-1000:])
     lines = err.strip().splitlines()
     assert len(lines) == 1, f"expected one error line, got:\n{err[-2000:]}"
     assert names in lines[0] and "error" in lines[0], lines[0]
