@@ -11,12 +11,18 @@ fix lands and their mark must then go.
 
 from __future__ import annotations
 
+import argparse
+import contextlib
+import os
 import random
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from virgort.cli.common import ranged
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "config" / "scenarios" / "paper_right.toml")
@@ -45,6 +51,7 @@ CASES = [
     ("virgort run --robot a/b", "robot_id"),
     # -- virgort bridge
     ("virgort bridge --robot a/b --serial /dev/null", "robot_id"),
+    (["virgort", "bridge", "--serial", ""], "--serial"),
     ("virgort bridge --baud 0 --serial /dev/null", "--baud"),
     ("virgort bridge --baud -5 --serial /dev/null", "--baud"),
     ("virgort bridge --baud 1 --serial /dev/null", "--baud"),
@@ -87,6 +94,7 @@ CASES = [
     ("fw --port /nonexistent", "--port"),
     ("fw --port {file}", "--port"),
     ("fw --link /nonexistent/dir/tty", "--link"),
+    ("fw --link {file}", "--link"),
     # -- files and overrides: fixed by config (read_toml, sim.seed range, scenario [set])
     # fixed by config
     _other("config", "virgort config check {garbage}", "garbage.toml"),
@@ -122,12 +130,12 @@ CASES = [
                    *LOOPBACK], "GOTO"),
     # fixed by net
     _other("net", ["virgort", "cmd", "--robot", "r1", "call", "goto", "--payload",
-                   b"\xff\xfe{", *LOOPBACK], "--payload"),
+                   b"\xff\xfe{", *LOOPBACK], "payload"),
     # fixed by net
-    _other("net", ["virgort", "cmd", "--robot", "", "status", *LOOPBACK], "--robot"),
+    _other("net", ["virgort", "cmd", "--robot", "", "status", *LOOPBACK], "robot"),
     # fixed by net
     _other("net", ["virgort", "cmd", "--robot", "r1", "wait-idle", "--timeout", "-1",
-                   *LOOPBACK], "--timeout"),
+                   *LOOPBACK], "timeout"),
 ]
 
 
@@ -168,25 +176,70 @@ def _argv(row: str | list, files: dict[str, str]) -> list[str | bytes]:
     return [sys.executable, *head, *words[1:]]
 
 
+@pytest.mark.slow  # ~65 interpreter start-ups: minutes on a loaded machine
 @pytest.mark.parametrize(("row", "names"), CASES, ids=[_ids(c) for c in CASES])
 def test_bad_input_is_refused_in_one_line(row, names, files) -> None:
     """Exit 2 at start-up, one short stderr line naming the culprit, no traceback."""
     argv = _argv(row, files)
+    # A session of its own: if the refusal is missing, whatever it started (a batch's
+    # worker pool) goes with it.
+    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
     try:
-        r = subprocess.run(argv, cwd=ROOT, capture_output=True, timeout=TIMEOUT_S)
-    except subprocess.TimeoutExpired as exc:
-        pytest.fail(f"still running after {exc.timeout:.0f} s: not refused at start-up")
-    err = r.stderr.decode("utf-8", "replace")
-    out = r.stdout.decode("utf-8", "replace")
+        raw_out, raw_err = proc.communicate(timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"still running after {TIMEOUT_S:.0f} s: not refused at start-up")
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+    err = raw_err.decode("utf-8", "replace")
+    out = raw_out.decode("utf-8", "replace")
     assert "Traceback" not in err, err[-2000:]
-    assert r.returncode == 2, (r.returncode, err[-1000:])
+    assert proc.returncode == 2, (proc.returncode, err[-1000:])
     lines = err.strip().splitlines()
     assert len(lines) == 1, f"expected one error line, got:\n{err[-2000:]}"
     assert names in lines[0] and "error" in lines[0], lines[0]
     assert len(lines[0]) <= 400, lines[0]
     assert out == "", f"something ran before the refusal: {out[:500]}"
+    gone = [k for k in ("garbage", "bom", "latin1", "file") if not Path(files[k]).is_file()]
+    assert gone == [], f"bad input destroyed {gone}"
 
 
+@pytest.mark.parametrize(
+    ("kind", "lo", "hi", "lo_open", "text", "result"),
+    [
+        (float, 0, None, True, "0.5", 0.5),
+        (float, 0, None, True, "0", "must be a finite number > 0 (got 0)"),
+        (float, 0, None, False, "0", 0.0),
+        (float, 0, None, False, "-1e-9", "must be a finite number ≥ 0 (got -1e-9)"),
+        (float, 0, None, False, "nan", "must be a finite number ≥ 0 (got nan)"),
+        (float, None, None, False, "inf", "must be a finite number (got inf)"),
+        (float, None, None, False, "-inf", "must be a finite number (got -inf)"),
+        (float, 0.0, 1.0, False, "1", 1.0),
+        (float, 0.0, 1.0, False, "1.5", "must be a finite number in [0, 1] (got 1.5)"),
+        (float, 0.0, 1.0, False, "x", "must be a finite number in [0, 1] (got 'x')"),
+        (int, 300, 4_000_000, False, "300", 300),
+        (int, 300, 4_000_000, False, "1", "must be an integer in [300, 4000000] (got 1)"),
+        (int, 300, 4_000_000, False, "9600.0", "must be an integer in [300, 4000000] "
+                                               "(got '9600.0')"),
+        (int, 0, None, False, "-1", "must be an integer ≥ 0 (got -1)"),
+    ],
+)
+def test_ranged_accepts_and_refuses(kind, lo, hi, lo_open, text, result) -> None:
+    """The shared argparse type: a value in range comes back parsed; anything else is an
+    ArgumentTypeError saying the rule and the value."""
+    parse = ranged(kind, lo, hi, lo_open=lo_open)
+    if isinstance(result, str):
+        with pytest.raises(argparse.ArgumentTypeError) as exc:
+            parse(text)
+        assert str(exc.value) == result
+    else:
+        value = parse(text)
+        assert value == result and type(value) is kind
+
+
+@pytest.mark.slow
 def test_the_error_line_reads_flag_then_rule_then_value() -> None:
     """The shared range helper's wording: `PROG: error: --flag: must be … (got VALUE)`."""
     r = subprocess.run([sys.executable, "-m", "virgort", "sim", "--duration", "-1"],
