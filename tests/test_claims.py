@@ -242,7 +242,7 @@ def test_nan_and_inf_refused_in_every_config_field_of_a_file(tmp_path) -> None:
     for key, value in cases:
         section, name = key.rsplit(".", 1)
         f.write_text(f"[{section}]\n{name} = {value}\n")
-        why = _refused(lambda: load_config(f), key)
+        why = _refused(lambda: load_config(f), key)  # noqa: B023 (called at once)
         if why:
             bad.append(f"{key} = {value}: {why}")
     assert not bad, f"{len(bad)} of {len(cases)}: " + "; ".join(bad[:10])
@@ -253,7 +253,7 @@ def test_nan_and_inf_refused_in_every_config_field_by_set() -> None:
     bad: list[str] = []
     cases = _cases()
     for key, value in cases:
-        why = _refused(lambda: load_config(None, [f"{key}={value}"]), key)
+        why = _refused(lambda k=key, v=value: load_config(None, [f"{k}={v}"]), key)
         if why:
             bad.append(f"--set {key}={value}: {why}")
     assert not bad, f"{len(bad)} of {len(cases)}: " + "; ".join(bad[:10])

@@ -19,7 +19,6 @@ from hypothesis import strategies as st
 
 from virgort.config import DetectorConfig
 from virgort.detector import Detector, earth_uncertainty, split_earth
-from virgort.magnetics import inverse
 from virgort.messages import MagSample
 
 UT = 1e-6
@@ -250,14 +249,16 @@ def test_every_frontal_approach_flags_before_contact(noise_ut):
 
 
 def test_detection_reports_distance_when_flagged():
-    """A flagged verdict carries a distance from the k·D^-n law; an unflagged one none."""
+    """A flagged verdict carries a distance from the k·D^-n law, within 1 cm of the true
+    distance (the synthetic wall is exactly k/D³). The error is the lagged reference's:
+    it has itself moved toward the obstacle, so |ΔB| under-reads and D over-reads, more
+    so when approaching slowly (measured over seeds 1–12, 2–6 cm/s, 3 and 10 µT: −0.4 to
+    +0.95 cm; this case +0.57 cm)."""
     rng = np.random.default_rng(3)
-    _d, _, out = approach(default_detector(), World.random(rng), rng, bearing=0.0, speed=0.03,
-                         noise_ut=3.0)
-    assert out is not None and out.distance is not None
-    assert out.distance == pytest.approx(
-        inverse.distance_from_magnitude(out.magnitude, inverse.k_si(K_UT_CM3, 3.0), 3.0))
-    assert 0.03 < out.distance < 0.10
+    true_d, _, out = approach(default_detector(), World.random(rng), rng, bearing=0.0,
+                              speed=0.03, noise_ut=3.0)
+    assert out is not None and out.distance is not None and true_d is not None
+    assert abs(out.distance - true_d) < 0.01, (out.distance, true_d)
 
 
 def test_obstacle_behind_does_not_flag():

@@ -107,10 +107,10 @@ def test_batch_small_run_reports_rates() -> None:
                   "--json")
     rep = json.loads(res.stdout)
     assert rep["runs"] == 6
-    for key in ("success_rate", "contact_rate", "tumble_rate"):
-        assert 0.0 <= rep[key] <= 1.0
-    assert rep["tumble_rate"] == 0.0
-    assert res.returncode == (0 if rep["success_rate"] == 1.0 else 1)
+    # README: with ±90° every placement is avoided (a set ±60° fails: test_claims.py).
+    assert rep["success_rate"] == 1.0 and rep["contact_rate"] == 0.0, rep["failures"]
+    assert rep["tumble_rate"] == 0.0 and rep["detected_rate"] == 1.0
+    assert res.returncode == 0
 
 
 def test_batch_on_a_path_of_no_length_is_a_clear_error(tmp_path) -> None:

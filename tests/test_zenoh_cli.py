@@ -274,6 +274,9 @@ def test_paper_scenario_over_zenoh(procs, name):
           f"detours {len(avoid)}")
     assert summary["contacts"] == 0
     assert summary["tumbled"] is False
+    # The obstacle was really met: a stop-turn-go detour happened, and the robot kept off it.
+    assert len(avoid) >= 1, w.events
+    assert summary["min_clearance_m"] > 0
 
 
 def test_sim_serves_several_robots_and_exits_on_sigint():
