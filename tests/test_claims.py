@@ -242,7 +242,7 @@ def test_nan_and_inf_refused_in_every_config_field_of_a_file(tmp_path) -> None:
     for key, value in cases:
         section, name = key.rsplit(".", 1)
         f.write_text(f"[{section}]\n{name} = {value}\n")
-        why = _refused(lambda: load_config(f), key)  # noqa: B023 (called at once)
+        why = _refused(lambda: load_config(f), key)
         if why:
             bad.append(f"{key} = {value}: {why}")
     assert not bad, f"{len(bad)} of {len(cases)}: " + "; ".join(bad[:10])
