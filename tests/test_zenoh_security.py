@@ -111,27 +111,24 @@ def test_viewer_cannot_command(net):
 
 
 def test_unauthenticated_client_is_refused(net):
-    """A client without credentials cannot even open a session to the router."""
-    ep, _, fake = net
+    """A client without credentials cannot even open a session to the router, while the
+    same client with a role's credentials can (so the refusal is the router's, not a
+    router that is down or an endpoint that is wrong)."""
+    ep, _, _ = net
+    control = zenoh.open(_conf("client-viewer.json5", ep, **{"connect/timeout_ms": "1000"}))
+    control.close()
     zc = ZenohConfig(mode="client", connect=(ep,))
     conf = build_zenoh_config(zc)
     conf.insert_json5("connect/timeout_ms", "1000")
-    try:
-        session = zenoh.open(conf)
-    except zenoh.ZError:
-        return
-    try:  # if a session opened at all, it must not reach anything
-        n = len(fake.calls)
-        with pytest.raises((CommandError, TransportError)):
-            client.call(session, "r1", "goto", {"x_m": 0.3, "y_m": 0.1}, timeout_s=1.0)
-        assert len(fake.calls) == n
-    finally:
-        session.close()
+    with pytest.raises(zenoh.ZError):
+        zenoh.open(conf).close()
 
 
 def test_wrong_password_is_refused(net):
-    """The operator's name with a wrong password gets no session."""
+    """The operator's name with a wrong password gets no session; with the right one,
+    the same config opens (the control in the same test)."""
     ep, _, _ = net
+    zenoh.open(_conf("client-operator.json5", ep, **{"connect/timeout_ms": "1000"})).close()
     conf = _conf("client-operator.json5", ep, **{
         "transport/auth/usrpwd/password": '"guess"', "connect/timeout_ms": "1000"})
     with pytest.raises(zenoh.ZError):
@@ -139,20 +136,27 @@ def test_wrong_password_is_refused(net):
 
 
 def test_only_runtime_drives_wheels(net):
-    """Wheel commands from the runtime reach the plant; from a viewer or operator, not."""
+    """Wheel commands from the runtime reach the plant; from a viewer or operator, not.
+    The route is proven first (a runtime command arrives), the forbidden puts go out,
+    then a runtime fence: once the fence arrives, anything let through would have too."""
     _, s, _ = net
     got: list[WheelCommand] = []
     sub = s["plant"].declare_subscriber(
         K.wheels, lambda smp: got.append(codec.decode_wheels(smp.payload.to_bytes())))
     try:
-        time.sleep(0.3)
+        seq = 0
+        while not got and seq < 300:  # the route forms within a moment of declaring
+            seq += 1
+            s["runtime"].put(K.wheels, codec.encode_wheels(
+                WheelCommand(0.0, seq, 0.0, 0.0, "rt")))
+            _wait(lambda: bool(got), 0.02)
+        assert got, "the runtime's wheel commands never reached the plant"
         for who in ("viewer", "operator"):
             s[who].put(K.wheels, codec.encode_wheels(WheelCommand(0.0, 1, 0.06, 0.06, who)))
-        assert _wait(lambda: False, 0.4) is False
-        assert got == []
-        s["runtime"].put(K.wheels, codec.encode_wheels(WheelCommand(0.0, 2, 0.0, 0.0, "rt")))
-        assert _wait(lambda: len(got) == 1)
-        assert got[0].reason == "rt"
+        s["runtime"].put(K.wheels, codec.encode_wheels(
+            WheelCommand(0.0, 10_000, 0.0, 0.0, "fence")))
+        assert _wait(lambda: any(c.reason == "fence" for c in got))
+        assert {c.reason for c in got} == {"rt", "fence"}, [c.reason for c in got]
     finally:
         sub.undeclare()
 
