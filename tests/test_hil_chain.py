@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from virgort.config import ZenohConfig
+from virgort.config import VirgoConfig, ZenohConfig
 from virgort.transport import codec
 from virgort.transport.keys import RobotKeys
 from virgort.transport.session import free_tcp_port, open_session
@@ -191,13 +191,24 @@ def test_paper_scenario_through_faulty_serial_reaches_its_target(chain, tmp_path
 
 def test_corrupt_commands_are_counted_and_never_acted_on(chain):
     """With 10 % of bridge→firmware frames hit by a bit error, the firmware counts CRC
-    errors, reports them on Zenoh, and only ever applies wheel targets the runtime sent."""
+    errors, reports them on Zenoh, and only ever applies wheel targets the runtime sent:
+    every target the firmware logs is one of the runtime's commands as they are on the
+    wire (or the firmware's own zero)."""
+    from virgort.serial.protocol import Wheels
+
     c = chain("hilc", ["--rx-corrupt-rate", "0.1", "--log-targets"])
-    out = c.cmd("goto", "0.1", "0.0")
-    assert out.returncode == 0, out.stdout + out.stderr
-    idle = c.cmd("wait-idle", "--timeout", "30", timeout=40)
-    st = c.status()
-    events = c.stop_firmware()
+    sent: list[tuple[float, float]] = []
+    with c.session() as s:
+        sub = s.declare_subscriber(RobotKeys("hilc").wheels, lambda smp: sent.append(
+            (lambda w: (w.left, w.right))(codec.decode_wheels(smp.payload.to_bytes()))))
+        # The subscription is live once it sees the runtime's idle keepalive.
+        assert _wait(lambda: bool(sent), 20), "no wheel commands seen on Zenoh"
+        out = c.cmd("goto", "0.1", "0.0")
+        assert out.returncode == 0, out.stdout + out.stderr
+        idle = c.cmd("wait-idle", "--timeout", "30", timeout=40)
+        st = c.status()
+        events = c.stop_firmware()
+        sub.undeclare()
     assert idle.returncode == 0, idle.stdout + idle.stderr
     rx = _exit(events)["rx"]
     corrupted = _exit(events)["rx_line"]["corrupted"]
@@ -208,19 +219,23 @@ def test_corrupt_commands_are_counted_and_never_acted_on(chain):
     # after the firmware starts, which is taken for a frame joined halfway.
     assert caught >= corrupted - 1
     assert st["plant"]["counters"]["fw_crc_errors"] > 0
-    # A one-bit error that got through would show as a target off the motor range or
-    # as a left/right pair the runtime's tracking never produces; none may appear.
-    vmax = 0.062
+    # What the bridge was given, as the firmware decodes it (10 µm/s steps on the wire).
+    vmax = VirgoConfig().robot.max_wheel_speed_mps  # the firmware clamps to it
+    wire = {(lambda m: (max(-vmax, min(vmax, m.left)), max(-vmax, min(vmax, m.right))))(
+        Wheels.unpack(Wheels(a, b).pack())) for a, b in sent} | {(0.0, 0.0)}
     targets = [(e["left"], e["right"]) for e in events if e["event"] == "target"]
-    assert targets and all(abs(a) <= vmax and abs(b) <= vmax for a, b in targets)
+    assert len(targets) > 5 and any(a > 0.01 for a, _ in targets)
+    strange = [t for t in targets if t not in wire]
+    assert not strange, strange[:5]
     print(f"\n{corrupted} corrupted commands injected; firmware caught {rx['crc_errors']} "
-          f"CRC + {rx['framing_errors']} framing errors; {len(targets)} target changes")
+          f"CRC + {rx['framing_errors']} framing errors; {len(targets)} target changes, "
+          f"all among the {len(wire)} distinct commands the runtime sent")
 
 
 def test_chain_recovers_after_a_firmware_reset(chain):
     """A firmware reset mid-mission stops the wheels; the bridge re-anchors odometry, the
     pose on Zenoh does not jump, and the goto still completes."""
-    c = chain("hilr", [])
+    c = chain("hilr", ["--log-targets"])
     with c.session() as s:
         w = Watch(s, "hilr")
         assert c.cmd("goto", "0.2", "0.0").returncode == 0
@@ -233,7 +248,15 @@ def test_chain_recovers_after_a_firmware_reset(chain):
         after = [t for t in w.mag if t > t_reset]
     events = c.stop_firmware()
     assert idle.returncode == 0, idle.stdout + idle.stderr
-    assert [e for e in events if e["event"] == "boot" and e.get("cause") == 2]
+    boots = [i for i, e in enumerate(events) if e["event"] == "boot" and e.get("cause") == 2]
+    assert boots
+    # The reset stops the wheels: the next target the firmware logs is zero, at once, and
+    # the robot was moving before it.
+    before = [e for e in events[: boots[0]] if e["event"] == "target"]
+    assert before and before[-1]["left"] > 0.01
+    after_boot = next(e for e in events[boots[0]:] if e["event"] == "target")
+    assert (after_boot["left"], after_boot["right"]) == (0.0, 0.0), after_boot
+    assert after_boot["t"] - events[boots[0]]["t"] < 0.1
     robot = _exit(events)["robot"]
     assert abs(robot["x_m"] - 0.2) < 0.05
     assert st["plant"]["counters"]["firmware_resets"] == 1
