@@ -270,21 +270,27 @@ def test_obstacle_seen_during_estop_is_avoided_after_reset(estop_at: float) -> N
     stop-turn-go runs and the robot still reaches the target without contact."""
     cfg = load_config()
 
-    def factory(rt):
-        state = {"estopped": False, "reset": False}
+    state = {"estopped": None, "reset": None}
 
+    def factory(rt):
         def tick(t):
-            if not state["estopped"] and t >= estop_at:
+            if state["estopped"] is None and t >= estop_at:
                 rt.estop()
-                state["estopped"] = True
-            elif state["estopped"] and not state["reset"] and t >= estop_at + 3.0:
+                state["estopped"] = t
+            elif state["estopped"] is not None and state["reset"] is None and \
+                    t >= estop_at + 3.0:
                 rt.reset()
-                state["reset"] = True
+                rt.resume()  # (reset may leave the robot paused until resume)
+                state["reset"] = t
         return tick
 
     robot, rt = _box_run(cfg, factory)
     assert rt.mission_state == "reached" and robot.contacts == 0
     assert rt.avoidance_events, "the obstacle was never avoided"
+    # The trigger fired: the obstacle was flagged while e-stopped, before the reset.
+    assert state["estopped"] is not None and state["reset"] is not None
+    assert state["estopped"] <= rt.detections[0]["t_s"] < state["reset"], (
+        state, rt.detections[0])
 
 
 @pytest.mark.parametrize("mode", ["stopped", "turning", "detour"])
@@ -292,9 +298,9 @@ def test_goto_during_the_protocol_does_not_cancel_it(mode: str) -> None:
     """A goto arriving mid stop-turn-go lets the protocol finish: no contact."""
     cfg = load_config()
 
-    def factory(rt):
-        sent = {"done": False}
+    sent = {"done": False}
 
+    def factory(rt):
         def tick(t):
             if not sent["done"] and rt.avoid.peek().value.mode.value == mode:
                 rt.goto(0.8, 0.0)
@@ -302,6 +308,7 @@ def test_goto_during_the_protocol_does_not_cancel_it(mode: str) -> None:
         return tick
 
     robot, rt = _box_run(cfg, factory)
+    assert sent["done"], f"the protocol never reached {mode!r}: the goto was never sent"
     assert robot.contacts == 0 and rt.mission_state == "reached"
 
 
@@ -354,9 +361,9 @@ def test_detour_timeout_counts_driving_not_holding() -> None:
     the robot still goes to its intermediate waypoint."""
     cfg = load_config()
 
-    def factory(rt):
-        st = {"paused_at": None, "resumed": False}
+    st = {"paused_at": None, "resumed": False}
 
+    def factory(rt):
         def tick(t):
             mode = rt.avoid.peek().value.mode.value
             if st["paused_at"] is None and mode == "detour":
@@ -369,6 +376,7 @@ def test_detour_timeout_counts_driving_not_holding() -> None:
         return tick
 
     robot, rt = _box_run(cfg, factory)
+    assert st["paused_at"] is not None and st["resumed"], st  # the pause and resume happened
     reasons = [e.get("reason") for e in rt.events if e["type"] == "transition"]
     assert "detour timeout" not in reasons and "intermediate reached" in reasons
     assert robot.contacts == 0
