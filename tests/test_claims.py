@@ -443,3 +443,79 @@ def test_detector_no_false_alarm_on_the_documented_patrols(noise_ut: float) -> N
 
     alarms = {seed: run_patrol(default_detector(), seed, 10.0, noise_ut) for seed in range(1, 6)}
     assert alarms == dict.fromkeys(range(1, 6), 0), alarms
+
+
+# --------------------------------------------------------------------------- commands
+
+
+@pytest.mark.zenoh
+def test_command_server_with_a_real_runtime_refuses_motion_while_estopped() -> None:
+    """The command server in front of a real, running Runtime (in-process plant, real
+    time): after `estop`, a `goto` answers `estopped` and starts no mission; after
+    `reset` the same goto is accepted and the mission becomes active."""
+    import threading
+    import time
+
+    from virgort.config import CommandsConfig
+    from virgort.errors import CommandError
+    from virgort.runtime.clock import MonotonicClock
+    from virgort.transport import client
+    from virgort.transport.commands import CommandServer
+    from virgort.transport.session import free_tcp_port, loopback_pair, open_session
+
+    cfg = load_config()
+    loop = asyncio.new_event_loop()
+    thread = threading.Thread(target=loop.run_forever, daemon=True)
+    thread.start()
+    clock = MonotonicClock()
+    world = SimWorld(cfg, [], seed=1)
+    world.add_robot("r1", 0.0, 0.0, 0.0)
+    rt = Runtime(cfg, InProcessPlant(world, "r1", clock), clock)
+    running = asyncio.run_coroutine_threadsafe(rt.run(), loop)
+    a, b = loopback_pair(free_tcp_port())
+    s_server, s_client = open_session(a), open_session(b)
+    server = CommandServer(s_server, "r1", rt, CommandsConfig(), loop)
+
+    def call(verb, body=None):
+        return client.call(s_client, "r1", verb, body, timeout_s=2.0)
+
+    def on_loop(fn):
+        return asyncio.run_coroutine_threadsafe(_call_soon(fn), loop).result(5)
+
+    try:
+        rep = None
+        deadline = time.monotonic() + 10
+        while rep is None and time.monotonic() < deadline:  # the queryable's route
+            try:
+                rep = call("status")
+            except CommandError:
+                time.sleep(0.05)
+        assert rep is not None and rep["ok"] and rep["data"]["estop"] is False
+        assert call("estop")["ok"]
+        assert on_loop(lambda: rt.status()["estop"]) is True
+        queued = on_loop(lambda: rt.commands.statistics().sent)
+        refused = call("goto", {"x_m": 0.3, "y_m": 0.0})
+        assert refused["ok"] is False and refused["error"]["code"] == "estopped", refused
+        # The goto never reached the runtime's mission queue.
+        assert on_loop(lambda: rt.commands.statistics().sent) == queued
+        assert on_loop(lambda: rt.mission_state) == "idle"
+        assert call("reset")["ok"]
+        accepted = call("goto", {"x_m": 0.3, "y_m": 0.0})
+        assert accepted["ok"], accepted
+        deadline = time.monotonic() + 5
+        while on_loop(lambda: rt.mission_state) != "active" and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert on_loop(lambda: rt.mission_state) == "active"
+    finally:
+        server.close()
+        s_client.close()
+        s_server.close()
+        loop.call_soon_threadsafe(rt.shutdown)
+        running.result(10)
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(5)
+        loop.close()
+
+
+async def _call_soon(fn):
+    return fn()

@@ -16,7 +16,7 @@ import pytest
 import zenoh
 
 from virgort.config import CommandsConfig, ZenohConfig
-from virgort.errors import CommandError, TransportError
+from virgort.errors import CommandError
 from virgort.messages import Pose, WheelCommand
 from virgort.transport import client, codec
 from virgort.transport.commands import CommandServer
