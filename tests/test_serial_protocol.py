@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import struct
 from dataclasses import fields
 
@@ -23,6 +24,7 @@ from virgort.serial.protocol import (
     Heartbeat,
     Imu,
     Mag,
+    MsgType,
     Odom,
     Status,
     Wheels,
@@ -33,6 +35,8 @@ from virgort.serial.protocol import (
 )
 
 FUZZ_CASES = 10_000 if os.environ.get("VIRGORT_FUZZ_LONG") == "1" else 1_000
+# Examples each fuzz test's body really ran (read by test_fuzz_long_ran_with_many_cases).
+FUZZ_RAN = {"random_bytes": 0, "damaged_frames": 0}
 
 
 def test_crc_is_ccitt_false_check_value():
@@ -195,6 +199,7 @@ def _is_valid_wire(frame: Frame, fragment: bytes) -> bool:
 @given(data=st.binary(max_size=300))
 def test_fuzz_random_bytes(data):
     """Random bytes never raise, and every accepted frame is byte-for-byte valid."""
+    FUZZ_RAN["random_bytes"] += 1
     dec = FrameDecoder()
     frames = dec.feed(data) + dec.feed(b"\x00")
     fragments = [f for f in data.split(b"\x00") if f]
@@ -208,6 +213,7 @@ def test_fuzz_random_bytes(data):
 def test_fuzz_damaged_frames_are_never_accepted(msg, seq, data):
     """Bit flips, truncation and inserted bytes: a damaged frame is rejected and counted,
     and the next good frame still decodes."""
+    FUZZ_RAN["damaged_frames"] += 1
     wire = bytearray(encode_frame(msg, seq))
     how = data.draw(st.sampled_from(["flip", "truncate", "insert"]))
     if how == "flip":
@@ -229,14 +235,32 @@ def test_fuzz_damaged_frames_are_never_accepted(msg, seq, data):
 @pytest.mark.fuzz_long
 @pytest.mark.skipif(os.environ.get("VIRGORT_FUZZ_LONG") != "1", reason="VIRGORT_FUZZ_LONG=1")
 def test_fuzz_long_ran_with_many_cases():
-    """The opt-in long fuzz really uses ≥ 10,000 cases per fuzz test."""
-    assert FUZZ_CASES >= 10_000
+    """The opt-in long fuzz really ran ≥ 10,000 examples through each fuzz test's body
+    (counted in the bodies; run the whole file, this test after the fuzz tests)."""
+    assert FUZZ_RAN["random_bytes"] >= 10_000, FUZZ_RAN
+    assert FUZZ_RAN["damaged_frames"] >= 10_000, FUZZ_RAN
+
+
+_C_SIZES = {"uint8": 1, "int8": 1, "uint16": 2, "int16": 2, "uint32": 4, "int32": 4}
 
 
 def test_every_type_has_a_documented_size():
-    """Every message type's payload size matches the table in docs/serial-protocol.md."""
-    sizes = {0x01: 4, 0x02: 4, 0x03: 3, 0x10: 16, 0x11: 20, 0x12: 24, 0x20: 21}
-    assert {t: c.LAYOUT.size for t, c in MESSAGES.items()} == sizes
+    """Every message type's payload size, name and field layout matches the table in
+    docs/serial-protocol.md (parsed from the doc: type, name, struct fields, bytes)."""
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "serial-protocol.md").read_text()
+    rows = re.findall(r"^\| (0x[0-9a-f]{2}) \| (\w+) \| [^|]+ \| `([^`]*)`[^|]* \| (\d+) \|$",
+                      doc, re.M)
+    assert len(rows) >= 7, rows
+    table = {int(t, 16): (name, layout, int(n)) for t, name, layout, n in rows}
+    assert set(table) == set(MESSAGES)
+    for mtype, (name, layout, size) in table.items():
+        cls = MESSAGES[mtype]
+        assert MsgType(mtype).name == name, (hex(mtype), name)
+        assert cls.LAYOUT.size == size, (name, cls.LAYOUT.size, size)
+        declared = [f.strip().split()[0] for f in layout.split(",")]
+        assert sum(_C_SIZES[c] for c in declared) == size, (name, layout)
 
 
 @given(st.binary(max_size=300))
