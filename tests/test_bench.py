@@ -40,7 +40,11 @@ def test_quick_bench_reports_every_section_with_numbers(tmp_path):
     for name in SECTIONS:
         assert name in res and "error" not in res[name], (name, res.get(name))
         nums = _numbers(res[name])
-        assert nums and any(math.isfinite(x) and x != 0 for x in nums), name
+        # Every figure is a number (no NaN or infinity leaks out of a section), and most
+        # are not zero (one non-zero count must not make a broken section pass).
+        assert nums and all(math.isfinite(x) for x in nums), (
+            name, [x for x in nums if not math.isfinite(x)][:5])
+        assert sum(x != 0 for x in nums) >= len(nums) / 2, (name, nums[:20])
     lt = res["loop_timing"]["tasks"]
     for task in ("sensing", "commander", "controller", "drivetrain"):
         assert math.isfinite(lt[task]["virgort"]["late_p99_ms"])

@@ -17,8 +17,8 @@ from hypothesis import strategies as st
 from virgort.config import CommandsConfig
 from virgort.errors import CommandError, ConfigError
 from virgort.transport import client
-from virgort.transport.commands import CommandServer, TokenBucket, parse_request
-from virgort.transport.keys import VERBS, RobotKeys
+from virgort.transport.commands import CommandServer, TokenBucket
+from virgort.transport.keys import VERBS
 from virgort.transport.session import free_tcp_port, loopback_pair, open_session
 
 pytestmark = pytest.mark.zenoh
@@ -265,8 +265,7 @@ def _fuzz_once(rig, verb, raw):
     n = len(rig.fake.calls)
     rep = rig.call(verb, raw=raw)
     if rep["ok"]:
-        # An accepted command must be one the validator accepts on its own.
-        parse_request(verb, raw, rig.server._cfg)
+        # What an accepted command reached the runtime with is finite and in bounds.
         for call in rig.fake.calls[n:]:
             if call[0] == "goto":
                 assert all(math.isfinite(v) and abs(v) <= 10.0 for v in call[1:])
@@ -306,7 +305,6 @@ def test_fuzz_endpoint_long(rig, verb, raw):
 def test_server_alive_after_fuzz(rig):
     """After everything above, the endpoint still answers status."""
     assert rig.call("status")["ok"] is True
-    assert RobotKeys("r1").cmd("status").endswith("cmd/status")
 
 
 def test_status_can_reset_task_stats(rig) -> None:

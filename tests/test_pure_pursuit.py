@@ -222,5 +222,6 @@ def test_arc_miss_table(d, theta, look, miss):
 @given(st.floats(-0.6, 0.6), st.floats(-0.6, 0.6), st.floats(-math.pi, math.pi))
 def test_closed_loop_reaches_random_targets(tx, ty, yaw):
     """From any heading, any target within 0.85 m is reached (no orbit, no stall)."""
-    t, _ = _drive_to((tx, ty), (0.0, 0.0, yaw), P)
-    assert t is not None
+    t, (x, y) = _drive_to((tx, ty), (0.0, 0.0, yaw), P)
+    assert t is not None, f"never reached ({tx:.3f}, {ty:.3f}), ended at ({x:.3f}, {y:.3f})"
+    assert math.hypot(tx - x, ty - y) <= P.waypoint_zone

@@ -147,13 +147,34 @@ def check_variant(base, variant, sector_deg: float = 60.0) -> None:
             assert nearest_point(ob, px, py)[2] > 0.03 + 0.05
     boxes = [o for o in variant.obstacles if o.kind == "box"]
     for ob in boxes:
-        # Met on a leg: within half a side plus a shell radius of the path, in the sector.
-        best = min(_seg_dist(ob.x_m, ob.y_m, *a, *b) for a, b in itertools.pairwise(pts))
-        assert best <= ob.size_m / 2 + 0.03 + 1e-9
+        # Met on a leg: within half a side plus a shell radius of the path, and in the
+        # sector: seen within ±sector_deg when the robot, coming along that leg, is 6 cm
+        # (the detection range randomize assumes) from the box's side.
+        legs = [(a, b) for a, b in itertools.pairwise(pts)
+                if _seg_dist(ob.x_m, ob.y_m, *a, *b) <= ob.size_m / 2 + 0.03 + 1e-9]
+        assert legs, ob
+        bearings = [_bearing_on_leg(ob.x_m, ob.y_m, ob.size_m / 2 + 0.06 + 0.03, *a, *b)
+                    for a, b in legs]
+        assert any(b is not None and abs(b) <= sector_deg + 1e-9 for b in bearings), (
+            ob, bearings)
     centres = [(o.x_m, o.y_m, o.size_m) for o in boxes]
     for i, (x1, y1, s1) in enumerate(centres):
         for x2, y2, s2 in centres[i + 1:]:
             assert math.hypot(x1 - x2, y1 - y2) > (s1 + s2) * math.sqrt(0.5) + 0.12 - 1e-9
+
+
+def _bearing_on_leg(px, py, back_m, ax, ay, bx, by) -> float | None:
+    """Bearing (deg) of (px, py) from the point `back_m` before its projection on the leg
+    a→b, relative to the leg's heading; None if that point is before the leg's start."""
+    length = math.hypot(bx - ax, by - ay)
+    ux, uy = (bx - ax) / length, (by - ay) / length
+    s = (px - ax) * ux + (py - ay) * uy
+    if s - back_m < 0:
+        return None
+    rx, ry = ax + ux * (s - back_m), ay + uy * (s - back_m)
+    rel_x = ux * (px - rx) + uy * (py - ry)
+    rel_y = -uy * (px - rx) + ux * (py - ry)
+    return math.degrees(math.atan2(rel_y, rel_x))
 
 
 def _seg_dist(px, py, ax, ay, bx, by) -> float:
@@ -164,7 +185,8 @@ def _seg_dist(px, py, ax, ay, bx, by) -> float:
 
 @pytest.mark.parametrize("name", ["paper_right", "several_obstacles", "wall", "no_obstacle"])
 def test_randomize_gives_valid_reachable_variants(name):
-    """Seeded variants validate, keep start and goals clear, and put obstacles on the path."""
+    """Seeded variants validate, keep start and goals clear, put boxes on the path within
+    the placement sector, and leave room for a robot between any two boxes."""
     base = load_scenario(next(p for p in SHIPPED if p.stem == name))
     seeds = set()
     for seed in range(25):
@@ -181,3 +203,12 @@ def test_randomize_is_deterministic_per_rng_seed():
     b = randomize(base, np.random.default_rng(5))
     c = randomize(base, np.random.default_rng(6))
     assert a == b and a != c
+
+
+def test_randomize_keeps_boxes_in_a_narrow_sector():
+    """With a sector narrower than the geometry allows anyway (±20°; a box within half a
+    side plus a shell of the path is seen at ≤ ~28°), every box is still placed in it."""
+    base = load_scenario(next(p for p in SHIPPED if p.stem == "paper_right"))
+    for seed in range(10):
+        variant = randomize(base, np.random.default_rng(seed), sector_deg=20.0)
+        check_variant(base, variant, sector_deg=20.0)
