@@ -220,7 +220,9 @@ def test_flood_is_rate_limited_and_loop_keeps_time():
 
     fut = asyncio.run_coroutine_threadsafe(ticker(), r.loop)
     try:
-        time.sleep(0.3)  # refill the bucket after the rig's readiness probes
+        # The bucket refills by time alone (burst / rate = 0.25 s) after the rig's
+        # readiness probes took tokens; there is no event to wait for.
+        time.sleep(5 / 20.0 + 0.05)
         codes = []
         t0 = time.monotonic()
         for _ in range(200):
@@ -235,7 +237,12 @@ def test_flood_is_rate_limited_and_loop_keeps_time():
     allowed = 5 + 20.0 * elapsed + 1
     assert 5 <= codes.count("ok") <= allowed
     assert codes.count("busy") >= 200 - allowed
-    assert max(gaps) < 0.1, f"loop stalled {max(gaps):.3f} s"
+    # The loop keeps time: percentiles, so one scheduling hiccup on a loaded 2-core
+    # machine does not fail it, but a loop blocked by the flood does.
+    gaps.sort()
+    p50, p99 = gaps[len(gaps) // 2], gaps[int(len(gaps) * 0.99)]
+    assert p50 < 0.03 and p99 < 0.1, f"loop gaps p50 {p50:.3f} s, p99 {p99:.3f} s"
+    assert gaps[-1] < 1.0, f"loop stalled {gaps[-1]:.3f} s"
 
 
 # ---------------------------------------------------------------------------

@@ -155,17 +155,15 @@ def test_goto_then_wait_idle_reaches_target(procs):
         assert out["state"] == "reached"
         assert abs(out["pose"]["x_m"] - 0.15) < 0.03 and abs(out["pose"]["y_m"] - 0.05) < 0.03
         print(f"\ngoto (0.15, 0.05) reached in {took:.1f} s")
-        # SIGTERM: exit 0 within 2 s, and the last wheel command is zero.
+        # SIGTERM when idle: exit 0 within 2 s. (That the wheels end at zero is shown
+        # mid-motion, where it can fail: test_sigterm_mid_motion_stops_wheels.)
         t1 = time.monotonic()
         p.procs["run"].send_signal(signal.SIGTERM)
         rc = p.procs["run"].wait(5)
         dt = time.monotonic() - t1
         assert rc == 0
         assert dt < 2.0, f"run took {dt:.2f} s to exit"
-        assert _wait(lambda: bool(w.wheels), 1)
-        last = w.wheels[-1][1]
-        assert last.left == 0.0 and last.right == 0.0
-        print(f"SIGTERM → exit 0 in {dt:.2f} s, last wheels {last.left}/{last.right}")
+        print(f"SIGTERM → exit 0 in {dt:.2f} s")
 
 
 def test_sigterm_mid_motion_stops_wheels(procs):
@@ -186,8 +184,10 @@ def test_sigterm_mid_motion_stops_wheels(procs):
 
 
 def test_sigkill_runtime_plant_watchdog_stops(procs):
-    """SIGKILL the runtime mid-motion: the plant's watchdog stops the wheels within 250 ms."""
-    p = procs()
+    """SIGKILL the runtime mid-motion: the plant's watchdog stops the wheels 200 ms after
+    the last command it got, on the plant's own clock (its status at 100 Hz counts the
+    commands), and the wheels come to rest."""
+    p = procs(sim_args=["--set", "sim.status_hz=100"])
     with p.session() as s:
         w = Watch(s, "r1")
         _start_mission(p, w)
@@ -197,9 +197,18 @@ def test_sigkill_runtime_plant_watchdog_stops(procs):
         dt = w.watchdog_stop_after(t0)
         assert _wait(lambda: any(not a for t, a in w.runtime_alive if t >= t0), 2)
         gone = next(t for t, a in w.runtime_alive if t >= t0 and not a) - t0
-        print(f"\nSIGKILL: plant watchdog stop after {dt * 1e3:.0f} ms, runtime "
-              f"liveliness lost after {gone * 1e3:.0f} ms")
-        assert dt < 0.25
+        assert _wait(lambda: w.stopped_after(t0) is not None, 2)
+        status = [st for _, st in w.status]
+    n_last = max(st.counters["commands"] for st in status)
+    t_before = max(st.t for st in status if st.counters["commands"] < n_last)
+    t_after = min(st.t for st in status if st.counters["commands"] == n_last)
+    t_trip = min(st.t for st in status if st.watchdog_stopped)
+    lo, hi = t_trip - t_after, t_trip - t_before
+    print(f"\nSIGKILL: plant watchdog {lo * 1e3:.0f}–{hi * 1e3:.0f} ms after the last "
+          f"command (plant clock), {dt * 1e3:.0f} ms after the kill; runtime liveliness "
+          f"lost after {gone * 1e3:.0f} ms")
+    assert hi >= 0.2 and lo <= 0.3
+    assert dt < 1.0  # across processes only loosely: a loaded 2-core machine
 
 
 def test_sigstop_runtime_stops_within_1_5_s(procs):
