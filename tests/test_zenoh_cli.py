@@ -279,13 +279,13 @@ def test_paper_scenario_over_zenoh(procs, name):
         _, err = p.procs["sim"].communicate(timeout=5)
     summary = json.loads(err.strip().splitlines()[-1].split("virgort sim: ", 1)[1])["r1"]
     print(f"\n{name} over Zenoh: reached in {took:.1f} s, contacts {summary['contacts']}, "
-          f"tumbled {summary['tumbled']}, min clearance {summary['min_clearance_m']:.3f} m, "
+          f"tumbled {summary['tumbled']}, min clearance {summary['min_clearance_m']} m, "
           f"detours {len(avoid)}")
     assert summary["contacts"] == 0
     assert summary["tumbled"] is False
     # The obstacle was really met: a stop-turn-go detour happened, and the robot kept off it.
     assert len(avoid) >= 1, w.events
-    assert summary["min_clearance_m"] > 0
+    assert summary["min_clearance_m"] is not None and summary["min_clearance_m"] > 0
 
 
 def test_sim_serves_several_robots_and_exits_on_sigint():
