@@ -41,25 +41,25 @@ def test_samples_and_wheels_cross_the_link():
             task = asyncio.create_task(plant.run(ports))
             assert await _until(plant.link_ok), "plant liveliness never seen"
             assert await _until(lambda: server.runtime_alive)
-            await asyncio.sleep(0.2)  # let subscriptions propagate
+            # Each stream is sent until it arrives (a route forms a moment after the
+            # declaration: wait for the sample itself, not a fixed time).
             mag = MagSample(1.0, 1, 1e-5, -2e-5, 3e-5, 0.5, 0.1)
             pose = Pose(1.0, 1, 0.1, 0.2, 0.3, 0.04, 0.0)
-            server.publish_mag(mag)
-            server.publish_pose(pose)
-            server.publish_status(PlantStatus(1.0, 1, contact=True))
-            assert await _until(lambda: ports.status.peek() is not None)
-            assert await _until(lambda: ports.mag.peek() is not None)
-            assert ports.mag.peek().value == mag
-            assert await _until(lambda: ports.pose.peek() is not None)
-            assert ports.pose.peek().value == pose
+            status = PlantStatus(1.0, 1, contact=True)
+            for publish, port, value in ((server.publish_mag, ports.mag, mag),
+                                         (server.publish_pose, ports.pose, pose),
+                                         (server.publish_status, ports.status, status)):
+                assert await _until(lambda p=publish, v=value, q=port: (
+                    p(v), q.peek() is not None)[1], 5.0), f"{value!r} never arrived"
+                assert port.peek().value == value
             assert ports.status.peek().value.contact is True
-            plant.command_wheels(WheelCommand(2.0, 5, 0.03, -0.03, "track"))
-            assert await _until(lambda: got_wheels)
-            assert got_wheels[0] == WheelCommand(2.0, 5, 0.03, -0.03, "track")
+            cmd = WheelCommand(2.0, 5, 0.03, -0.03, "track")
+            assert await _until(lambda: (plant.command_wheels(cmd), bool(got_wheels))[1], 5.0)
+            assert got_wheels[0] == cmd
             # A garbage payload on the wheels key is counted, not delivered.
             sb.put(server.keys.wheels, b'{"t":1,"seq":1,"left":NaN,"right":0}')
             assert await _until(lambda: server.counters["wheels_bad"] == 1)
-            assert len(got_wheels) == 1
+            assert all(c == cmd for c in got_wheels), got_wheels
             task.cancel()
             with pytest.raises(asyncio.CancelledError):
                 await task

@@ -171,15 +171,17 @@ def test_only_plant_publishes_state_and_viewer_reads_it(net):
         K.pose, lambda smp, w=who: got[w].append(codec.decode_pose(smp.payload.to_bytes()).seq))
         for who in got]
     try:
-        time.sleep(0.3)
+        # The route first: the plant's pose (seq 100) is sent until both receive it.
+        assert _wait(lambda: (s["plant"].put(K.pose, codec.encode_pose(
+            Pose(0.0, 100, 0.1, 0.2, 0.3))), all(100 in v for v in got.values()))[1])
         for seq, who in enumerate(fakers):
             s[who].put(K.pose, codec.encode_pose(Pose(0.0, seq, 9.0, 9.0, 0.0)))
+        # Then a fence from the plant: once it arrives, a fake let through would have.
         s["plant"].put(K.pose, codec.encode_pose(Pose(0.0, 10, 0.1, 0.2, 0.3)))
         assert _wait(lambda: all(10 in v for v in got.values()))
-        time.sleep(0.2)
         for who, seqs in got.items():
             own = fakers.index(who)
-            assert [q for q in seqs if q != own] == [10], (who, seqs)
+            assert {q for q in seqs if q != own} == {100, 10}, (who, seqs)
     finally:
         for sub in subs:
             sub.undeclare()
@@ -323,7 +325,16 @@ def test_cli_processes_with_the_shipped_role_configs(tmp_path):
 
     procs = [start("router", "--zenoh-config", str(zdir / "router.json5"), "--listen", ep)]
     try:
-        time.sleep(1.0)
+        # The router is up when its port accepts a connection (not after a fixed time).
+        import socket
+
+        host, port = ep.removeprefix("tcp/").rsplit(":", 1)
+
+        def listening() -> bool:
+            with socket.socket() as sock:
+                return sock.connect_ex((host, int(port))) == 0
+
+        assert _wait(listening, 15.0), "the router never listened"
         procs.append(start("sim", "--robot", "r1", "--zenoh-config",
                            str(zdir / "client-plant.json5"), "--connect", ep))
         procs.append(start("run", "--robot", "r1", "--zenoh-config",
