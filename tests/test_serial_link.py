@@ -43,8 +43,7 @@ def test_frames_cross_a_pty_both_ways(tmp_path):
         link = SerialLink(port.path, on_frame=got.append, reconnect_s=0.05)
         task = asyncio.create_task(link.run())
         try:
-            assert await link.wait_connected(2.0)
-            await asyncio.sleep(0.05)
+            assert await link.wait_connected(2.0)  # the port is open and raw: write now
             enc = FrameEncoder()
             first = enc.encode(Heartbeat(0.25))
             bad = bytearray(enc.encode(Heartbeat(0.5)))
