@@ -310,7 +310,7 @@ def test_demo_prints_the_readme_numbers(tmp_path) -> None:
         summary = json.loads((tmp_path / f"{name}.json").read_text())
         assert f"{summary['min_clearance_cm']:.2f}" == row[4]
         assert f"{summary['sim_time_s']:.1f}" == row[8]
-        m = re.search(r"obstacle at ([+-−]?[\d.]+)° .* at t = ([\d.]+) s", line)
+        m = re.search(r"obstacle at ([+\-−]?[\d.]+)° .* at t = ([\d.]+) s", line)
         assert m, line
         ev = summary["avoidance_events"][0]
         assert float(m.group(1).replace("−", "-")) == pytest.approx(ev["alpha_deg"], abs=0.05)
