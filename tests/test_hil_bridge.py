@@ -41,10 +41,6 @@ def _start(fw_args: list[str], hub: str, robot: str):
     return fw, br
 
 
-def _events(err: str) -> list[dict]:
-    return [json.loads(x) for x in err.splitlines() if x.startswith("{")]
-
-
 class FwEvents:
     """The firmware's JSON events as it writes them (it flushes each line), so a test
     can wait for one instead of sleeping."""
