@@ -253,7 +253,7 @@ def test_nan_and_inf_refused_in_every_config_field_by_set() -> None:
     bad: list[str] = []
     cases = _cases()
     for key, value in cases:
-        why = _refused(lambda: load_config(None, [f"{key}={value}"]), key)
+        why = _refused(lambda k=key, v=value: load_config(None, [f"{k}={v}"]), key)
         if why:
             bad.append(f"--set {key}={value}: {why}")
     assert not bad, f"{len(bad)} of {len(cases)}: " + "; ".join(bad[:10])
@@ -280,7 +280,7 @@ def test_nan_refused_through_the_cli(tmp_path) -> None:
 def _readme_demo() -> tuple[list[list[str]], list[str]]:
     """The Quick start's demo output in README.md: table rows and the sentence lines."""
     text = (ROOT / "README.md").read_text()
-    block = re.search(r"```\n(scenario .*?)```", text, re.S)
+    block = re.search(r"```\n((?:running [^\n]*\n)*scenario .*?)```", text, re.S)
     assert block, "README.md: no demo output block"
     lines = [ln for ln in block.group(1).splitlines() if ln.strip()]
     rows = [ln.split() for ln in lines if re.match(r"^paper_\w+\s+(yes|no)\s", ln)]
@@ -310,7 +310,7 @@ def test_demo_prints_the_readme_numbers(tmp_path) -> None:
         summary = json.loads((tmp_path / f"{name}.json").read_text())
         assert f"{summary['min_clearance_cm']:.2f}" == row[4]
         assert f"{summary['sim_time_s']:.1f}" == row[8]
-        m = re.search(r"obstacle at ([+-−]?[\d.]+)° .* at t = ([\d.]+) s", line)
+        m = re.search(r"obstacle at ([+\-−]?[\d.]+)° .* at t = ([\d.]+) s", line)
         assert m, line
         ev = summary["avoidance_events"][0]
         assert float(m.group(1).replace("−", "-")) == pytest.approx(ev["alpha_deg"], abs=0.05)
@@ -443,3 +443,79 @@ def test_detector_no_false_alarm_on_the_documented_patrols(noise_ut: float) -> N
 
     alarms = {seed: run_patrol(default_detector(), seed, 10.0, noise_ut) for seed in range(1, 6)}
     assert alarms == dict.fromkeys(range(1, 6), 0), alarms
+
+
+# --------------------------------------------------------------------------- commands
+
+
+@pytest.mark.zenoh
+def test_command_server_with_a_real_runtime_refuses_motion_while_estopped() -> None:
+    """The command server in front of a real, running Runtime (in-process plant, real
+    time): after `estop`, a `goto` answers `estopped` and starts no mission; after
+    `reset` the same goto is accepted and the mission becomes active."""
+    import threading
+    import time
+
+    from virgort.config import CommandsConfig
+    from virgort.errors import CommandError
+    from virgort.runtime.clock import MonotonicClock
+    from virgort.transport import client
+    from virgort.transport.commands import CommandServer
+    from virgort.transport.session import free_tcp_port, loopback_pair, open_session
+
+    cfg = load_config()
+    loop = asyncio.new_event_loop()
+    thread = threading.Thread(target=loop.run_forever, daemon=True)
+    thread.start()
+    clock = MonotonicClock()
+    world = SimWorld(cfg, [], seed=1)
+    world.add_robot("r1", 0.0, 0.0, 0.0)
+    rt = Runtime(cfg, InProcessPlant(world, "r1", clock), clock)
+    running = asyncio.run_coroutine_threadsafe(rt.run(), loop)
+    a, b = loopback_pair(free_tcp_port())
+    s_server, s_client = open_session(a), open_session(b)
+    server = CommandServer(s_server, "r1", rt, CommandsConfig(), loop)
+
+    def call(verb, body=None):
+        return client.call(s_client, "r1", verb, body, timeout_s=2.0)
+
+    def on_loop(fn):
+        return asyncio.run_coroutine_threadsafe(_call_soon(fn), loop).result(5)
+
+    try:
+        rep = None
+        deadline = time.monotonic() + 10
+        while rep is None and time.monotonic() < deadline:  # the queryable's route
+            try:
+                rep = call("status")
+            except CommandError:
+                time.sleep(0.05)
+        assert rep is not None and rep["ok"] and rep["data"]["estop"] is False
+        assert call("estop")["ok"]
+        assert on_loop(lambda: rt.status()["estop"]) is True
+        mission_id = on_loop(lambda: rt.status()["mission"]["id"])
+        refused = call("goto", {"x_m": 0.3, "y_m": 0.0})
+        assert refused["ok"] is False and refused["error"]["code"] == "estopped", refused
+        # The goto never reached the runtime's mission.
+        assert on_loop(lambda: rt.status()["mission"]["id"]) == mission_id
+        assert on_loop(lambda: rt.mission_state) == "idle"
+        assert call("reset")["ok"]
+        accepted = call("goto", {"x_m": 0.3, "y_m": 0.0})
+        assert accepted["ok"], accepted
+        deadline = time.monotonic() + 5
+        while on_loop(lambda: rt.mission_state) != "active" and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert on_loop(lambda: rt.mission_state) == "active"
+    finally:
+        server.close()
+        s_client.close()
+        s_server.close()
+        loop.call_soon_threadsafe(rt.shutdown)
+        running.result(10)
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(5)
+        loop.close()
+
+
+async def _call_soon(fn):
+    return fn()

@@ -284,27 +284,31 @@ def test_obstacle_seen_during_estop_is_avoided_after_reset(estop_at: float) -> N
     stop-turn-go runs and the robot still reaches the target without contact."""
     cfg = load_config()
 
-    state = {"estopped": False, "reset": False, "resumed": False}
+    state = {"estopped": None, "reset": None, "resumed": None}
 
     def factory(rt):
         def tick(t):
-            if not state["estopped"] and t >= estop_at:
+            if state["estopped"] is None and t >= estop_at:
                 rt.estop()
-                state["estopped"] = True
-            elif state["estopped"] and not state["reset"] and t >= estop_at + 3.0:
+                state["estopped"] = t
+            elif state["estopped"] is not None and state["reset"] is None and \
+                    t >= estop_at + 3.0:
                 rt.reset()  # clears the latch; the robot stays still until resumed
                 state["reset"] = t
-            elif state["reset"] and not state["resumed"] and t >= estop_at + 3.5:
+            elif state["reset"] is not None and state["resumed"] is None and \
+                    t >= estop_at + 3.5:
                 rt.resume()
                 state["resumed"] = t
         return tick
 
     robot, rt = _box_run(cfg, factory)
-    assert state["resumed"], "the e-stop was never reset and resumed"
+    assert state["resumed"] is not None, "the e-stop was never reset and resumed"
     assert rt.mission_state == "reached" and robot.contacts == 0
     assert rt.avoidance_events, "the obstacle was never avoided"
-    flagged_at = rt.detections[0]["t_s"]
-    assert estop_at <= flagged_at < state["reset"], "the obstacle was not flagged while e-stopped"
+    # The trigger fired: the obstacle was flagged while e-stopped, before the reset.
+    assert state["estopped"] is not None and state["reset"] is not None
+    assert state["estopped"] <= rt.detections[0]["t_s"] < state["reset"], (
+        state, rt.detections[0])
 
 
 @pytest.mark.parametrize("mode", ["stopped", "turning", "detour"])
@@ -312,9 +316,9 @@ def test_goto_during_the_protocol_does_not_cancel_it(mode: str) -> None:
     """A goto arriving mid stop-turn-go lets the protocol finish: no contact."""
     cfg = load_config()
 
-    def factory(rt):
-        sent = {"done": False}
+    sent = {"done": False}
 
+    def factory(rt):
         def tick(t):
             if not sent["done"] and rt.avoid.peek().value.mode.value == mode:
                 rt.goto(0.8, 0.0)
@@ -322,6 +326,7 @@ def test_goto_during_the_protocol_does_not_cancel_it(mode: str) -> None:
         return tick
 
     robot, rt = _box_run(cfg, factory)
+    assert sent["done"], f"the protocol never reached {mode!r}: the goto was never sent"
     assert robot.contacts == 0 and rt.mission_state == "reached"
 
 
@@ -374,9 +379,9 @@ def test_detour_timeout_counts_driving_not_holding() -> None:
     the robot still goes to its intermediate waypoint."""
     cfg = load_config()
 
-    def factory(rt):
-        st = {"paused_at": None, "resumed": False}
+    st = {"paused_at": None, "resumed": False}
 
+    def factory(rt):
         def tick(t):
             mode = rt.avoid.peek().value.mode.value
             if st["paused_at"] is None and mode == "detour":
@@ -389,6 +394,7 @@ def test_detour_timeout_counts_driving_not_holding() -> None:
         return tick
 
     robot, rt = _box_run(cfg, factory)
+    assert st["paused_at"] is not None and st["resumed"], st  # the pause and resume happened
     reasons = [e.get("reason") for e in rt.events if e["type"] == "transition"]
     assert "detour timeout" not in reasons and "intermediate reached" in reasons
     assert robot.contacts == 0
