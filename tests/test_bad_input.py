@@ -95,35 +95,21 @@ CASES = [
     ("fw --port {file}", "--port"),
     ("fw --link /nonexistent/dir/tty", "--link"),
     ("fw --link {file}", "--link"),
-    # -- files and overrides: fixed by config (read_toml, sim.seed range, scenario [set])
-    # fixed by config
-    _other("config", "virgort config check {garbage}", "garbage.toml"),
-    # fixed by config
-    _other("config", "virgort config check {bom}", "bom.toml"),
-    # fixed by config
-    _other("config", "virgort config check {latin1}", "latin1.toml"),
-    # fixed by config
-    _other("config", "virgort config show --config {garbage}", "garbage.toml"),
-    # fixed by config
-    _other("config", "virgort scenario {garbage}", "garbage.toml"),
-    # fixed by config
-    _other("config", "virgort batch {garbage} --runs 1", "garbage.toml"),
-    # fixed by config
-    _other("config", "virgort run --scenario {garbage}", "garbage.toml"),
-    # fixed by config
-    _other("config", "virgort sim --scenario {garbage}", "garbage.toml"),
-    # fixed by config
-    _other("config", "virgort sim --config {bom}", "bom.toml"),
-    # fixed by config
-    _other("config", "virgort design catalog --catalog {garbage}", "garbage.toml"),
-    # fixed by config
-    _other("config", "fw --config {garbage}", "garbage.toml"),
-    # fixed by config
-    _other("config", "fw --scenario {garbage}", "garbage.toml"),
-    # fixed by config
-    _other("config", "virgort scenario {paper} --set sim.seed=-1", "sim.seed"),
-    # fixed by config
-    _other("config", "virgort batch {paper} --runs 2 --seed -1", "seed"),
+    # -- files and overrides (read_toml, sim.seed range, scenario [set])
+    ("virgort config check {garbage}", "garbage.toml"),
+    ("virgort config check {bom}", "bom.toml"),
+    ("virgort config check {latin1}", "latin1.toml"),
+    ("virgort config show --config {garbage}", "garbage.toml"),
+    ("virgort scenario {garbage}", "garbage.toml"),
+    ("virgort batch {garbage} --runs 1", "garbage.toml"),
+    ("virgort run --scenario {garbage}", "garbage.toml"),
+    ("virgort sim --scenario {garbage}", "garbage.toml"),
+    ("virgort sim --config {bom}", "bom.toml"),
+    ("virgort design catalog --catalog {garbage}", "garbage.toml"),
+    ("fw --config {garbage}", "garbage.toml"),
+    ("fw --scenario {garbage}", "garbage.toml"),
+    ("virgort scenario {paper} --set sim.seed=-1", "sim.seed"),
+    ("virgort batch {paper} --runs 2 --seed -1", "seed"),
     # -- virgort cmd: fixed by net (each row below)
     # fixed by net
     _other("net", ["virgort", "cmd", "--robot", "r1", "call", "GOTO", "--payload", "{}",
@@ -199,7 +185,9 @@ def test_bad_input_is_refused_in_one_line(row, names, files) -> None:
     assert proc.returncode == 2, (proc.returncode, err[-1000:])
     lines = err.strip().splitlines()
     assert len(lines) == 1, f"expected one error line, got:\n{err[-2000:]}"
-    assert names in lines[0] and "error" in lines[0], lines[0]
+    # `config check` answers a verdict, `invalid: …` (the README's documented form).
+    assert names in lines[0] and ("error" in lines[0] or lines[0].startswith("invalid: ")), (
+        lines[0])
     assert len(lines[0]) <= 400, lines[0]
     assert out == "", f"something ran before the refusal: {out[:500]}"
     gone = [k for k in ("garbage", "bom", "latin1", "file") if not Path(files[k]).is_file()]
