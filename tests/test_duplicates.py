@@ -12,8 +12,7 @@ import time
 
 import pytest
 
-from tests.test_zenoh_cli import ROOT, Watch, _start_mission, _wait
-from tests.test_zenoh_cli import procs  # noqa: F401 - the fixture
+from tests.test_zenoh_cli import ROOT, Procs, Watch, _start_mission, _wait
 from virgort.config import ZenohConfig, load_config
 from virgort.runtime.clock import MonotonicClock
 from virgort.runtime.runtime import Runtime
@@ -22,6 +21,20 @@ from virgort.transport.session import open_session
 from virgort.transport.zenoh_plant import ZenohPlant
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
+
+
+@pytest.fixture
+def procs():
+    made: list[Procs] = []
+
+    def make(**kw) -> Procs:
+        p = Procs(**kw)
+        made.append(p)
+        return p
+
+    yield make
+    for p in made:
+        p.close()
 
 
 def _status(p) -> dict:

@@ -1,7 +1,8 @@
 """`virgort bridge --robot ID --serial PORT`: put a real robot's serial link on Zenoh.
 
 Wires `SerialLink` + `SerialBridge` to a `PlantServer` on a session opened with the
-common Zenoh flags. SIGINT/SIGTERM send zero wheels, then exit 0.
+common Zenoh flags. SIGINT, SIGTERM, SIGHUP (every catchable terminating signal, see
+`virgort.cli.net.STOP_SIGNALS`) send zero wheels, then exit 0.
 """
 
 from __future__ import annotations
@@ -10,9 +11,9 @@ import argparse
 import asyncio
 import contextlib
 import logging
-import signal
 
 from virgort.cli.common import EXIT_OK, EXIT_USAGE, config_from_args
+from virgort.cli.net import STOP_SIGNALS
 from virgort.errors import TransportError
 
 log = logging.getLogger(__name__)
@@ -38,7 +39,7 @@ async def _serve(cfg, robot_id: str, port: str, baud: int, zc) -> int:
 
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in STOP_SIGNALS:  # SIGHUP and the rest too: zero wheels, exit 0
         loop.add_signal_handler(sig, stop.set)
     session = await asyncio.to_thread(open_session, zc)
     with session, PlantServer(session, robot_id) as server:

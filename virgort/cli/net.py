@@ -25,7 +25,14 @@ from virgort.transport.session import add_session_args, open_session, zenoh_conf
 
 log = logging.getLogger("virgort.net")
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# Every signal whose default action ends a daemon and that can be caught: each one
+# brakes the wheels to zero and exits 0, as SIGINT does. (SIGHUP: the terminal or ssh
+# session closed; SIGQUIT: Ctrl-\; SIGUSR*/SIGALRM/SIGXCPU/SIGXFSZ/SIGPWR: a stray kill,
+# a timer, a systemd CPU or file limit, a UPS. SIGKILL cannot be caught: the plant's
+# watchdog stops the robot then. SIGPIPE stays ignored, as Python sets it.)
+STOP_SIGNALS = tuple(getattr(signal, name) for name in (
+    "SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2", "SIGALRM", "SIGXCPU",
+    "SIGXFSZ", "SIGPWR") if hasattr(signal, name))
 STARTUP_QUERY_S = 1.0  # how long `virgort run` asks who else runs its robot
 
 

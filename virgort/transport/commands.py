@@ -281,9 +281,8 @@ class CommandServer:
         try:
             self._loop.call_soon_threadsafe(self._run_priority)
         except RuntimeError:
-            with self._lock:
-                with contextlib.suppress(ValueError):
-                    self._priority.remove((query, verb, req))
+            with self._lock, contextlib.suppress(ValueError):
+                self._priority.remove((query, verb, req))
             self._answer(query, error_reply("internal", "runtime is shutting down"))
 
     def _run_priority(self) -> None:
