@@ -21,6 +21,7 @@ from virgort.config import VirgoConfig, with_overrides
 from virgort.errors import CommandError, VirgortError
 from virgort.transport import client
 from virgort.transport.commands import PRIORITY_VERBS
+from virgort.transport.keys import VERB_RE, VERBS, check_robot_id
 from virgort.transport.session import add_session_args, open_session, zenoh_config_from_args
 
 log = logging.getLogger("virgort.net")
@@ -68,15 +69,22 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                        "  waypoints X1 Y1 X2 Y2 …  follow these waypoints\n"
                        "  stop | resume | estop | reset | status\n"
                        "  config [KEY=VALUE …]     show or change run-time parameters\n"
-                       "  wait-idle [--timeout S]  wait for the mission to end\n"
-                       "                           (exit 0 reached, 1 not, 2 timeout/error)\n"
-                       "  call VERB --payload TEXT send TEXT unchanged, print the raw reply")
+                       "  wait-idle [--timeout S] [--mission ID]\n"
+                       "                           wait for the mission (ID: the one a goto\n"
+                       "                           replied with) to end (exit 0 reached,\n"
+                       "                           1 not or superseded, 2 timeout/error)\n"
+                       "  call VERB --payload TEXT send TEXT unchanged, print the raw reply\n"
+                       "  call VERB --payload-file FILE|-  the same, read from FILE or stdin")
     p.add_argument("--robot", metavar="ID", help="robot id (default: config robot_id)")
     p.add_argument("--json", action="store_true", help="print the reply as JSON")
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="reply timeout (wait-idle: mission timeout, default 60 s)")
     p.add_argument("--payload", default=None, metavar="TEXT", help="payload for `call`")
-    p.add_argument("verb", help="command verb (see below)")
+    p.add_argument("--payload-file", default=None, metavar="FILE",
+                   help="payload for `call`, read from FILE ('-': stdin)")
+    p.add_argument("--mission", type=int, default=None, metavar="ID",
+                   help="wait-idle: wait for this mission (its id from the goto reply)")
+    p.add_argument("verb", nargs="?", help="command verb (see below)")
     p.add_argument("args", nargs="*", help="verb arguments")
     add_session_args(p)
     p.set_defaults(func=cmd_cmd)
@@ -94,7 +102,11 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
 
 def _robot_cfg(args: argparse.Namespace, robot: str | None) -> VirgoConfig:
     cfg = config_from_args(args)
-    if robot:
+    if robot is not None:  # an empty id is an error, not the default robot
+        try:
+            check_robot_id(robot)
+        except ValueError as exc:
+            raise CommandError("bad_request", f"--robot: {exc}", field="robot") from exc
         cfg = with_overrides(cfg, {"robot_id": robot})
     return cfg
 
@@ -414,27 +426,83 @@ def _print_reply(reply: dict, as_json: bool) -> None:
         sys.stdout.write(f"error {err.get('code')}{field}: {err.get('message')}\n")
 
 
+CMD_USAGE = ("usage: virgort cmd [--robot ID] VERB [ARGS]; VERB is one of goto X Y, "
+             "waypoints X1 Y1 …, stop, resume, estop, reset, status, config [KEY=VALUE …], "
+             "wait-idle, call VERB --payload TEXT (virgort cmd --help for more)")
+CLI_VERBS = (*VERBS, "wait-idle", "call")
+
+
+def _check_cmd_args(args: argparse.Namespace) -> None:
+    """Refuse what `virgort cmd` would otherwise ignore or misread (one-line errors)."""
+    if not args.verb:
+        raise CommandError("bad_request", CMD_USAGE, field="verb")
+    if args.verb not in CLI_VERBS:
+        raise CommandError("unknown_verb", f"unknown verb {args.verb!r}; known: "
+                           f"{', '.join(CLI_VERBS)}", field="verb")
+    t = args.timeout
+    if t is not None and not (math.isfinite(t) and t >= 0):
+        raise CommandError("bad_request", f"--timeout: a finite number ≥ 0 expected, got {t}",
+                           field="timeout")
+    if args.verb != "call" and (args.payload is not None or args.payload_file is not None):
+        raise CommandError("bad_request", "--payload/--payload-file are only for `call`",
+                           field="payload")
+    if args.verb != "wait-idle" and args.mission is not None:
+        raise CommandError("bad_request", "--mission is only for `wait-idle`",
+                           field="mission")
+    if args.verb == "wait-idle" and args.args:
+        raise CommandError("bad_request", f"wait-idle takes no arguments, got {args.args}")
+    if args.mission is not None and args.mission < 0:
+        raise CommandError("bad_request", "--mission: an id ≥ 0 expected", field="mission")
+
+
+def _call_payload(args: argparse.Namespace) -> tuple[str, bytes]:
+    """`call VERB` and its raw payload bytes (argv bytes kept as they came)."""
+    if len(args.args) != 1:
+        raise CommandError("bad_request", "usage: call VERB --payload TEXT")
+    verb = args.args[0]
+    if not VERB_RE.match(verb):
+        raise CommandError("bad_request", f"call: invalid verb {verb!r} (lower-case "
+                           "letters, digits, '_' and '-', up to 32)", field="verb")
+    if args.payload is not None and args.payload_file is not None:
+        raise CommandError("bad_request", "give --payload or --payload-file, not both",
+                           field="payload")
+    if args.payload_file is not None:
+        try:
+            if args.payload_file == "-":
+                return verb, sys.stdin.buffer.read()
+            with open(args.payload_file, "rb") as f:
+                return verb, f.read()
+        except OSError as exc:
+            raise CommandError("bad_request", f"--payload-file {args.payload_file}: "
+                               f"{exc.strerror or exc}", field="payload_file") from exc
+    # Bytes that are not UTF-8 reach Python as surrogate escapes: send them unchanged.
+    return verb, (args.payload or "").encode("utf-8", "surrogateescape")
+
+
 def cmd_cmd(args: argparse.Namespace) -> int:
-    cfg = _robot_cfg(args, args.robot)
+    try:
+        _check_cmd_args(args)
+        cfg = _robot_cfg(args, args.robot)
+    except CommandError as exc:
+        sys.stderr.write(f"virgort cmd: {exc}\n")
+        return EXIT_USAGE
     zc = zenoh_config_from_args(cfg.zenoh, args)
     rid = cfg.robot_id
-    timeout_s = cfg.commands.reply_timeout_s
+    timeout_s = cfg.commands.reply_timeout_s if args.timeout is None else args.timeout
     try:
         if args.verb == "call":
-            if len(args.args) != 1:
-                raise CommandError("bad_request", "usage: call VERB --payload TEXT")
-            raw = (args.payload or "").encode()
+            call_verb, raw = _call_payload(args)
             with open_session(zc) as session:
-                reply = _call_retrying(session, rid, args.args[0], None, raw,
-                                       args.timeout or timeout_s)
+                reply = _call_retrying(session, rid, call_verb, None, raw, timeout_s)
             sys.stdout.write(json.dumps(reply, separators=(",", ":")) + "\n")
             return EXIT_OK if reply.get("ok") else EXIT_USAGE
         if args.verb == "wait-idle":
             with open_session(zc) as session:
-                return _wait_idle(session, rid, args.timeout or 60.0, timeout_s, args.json)
+                return _wait_idle(session, rid, 60.0 if args.timeout is None else args.timeout,
+                                  cfg.commands.reply_timeout_s, args.json, args.mission)
         verb, body = _request(args.verb, args.args)
         with open_session(zc) as session:
-            reply = _call_retrying(session, rid, verb, body, None, args.timeout or timeout_s)
+            reply = _call_retrying(session, rid, verb, body, None, timeout_s)
     except CommandError as exc:
         sys.stderr.write(f"virgort cmd: {exc}\n")
         return EXIT_USAGE
@@ -443,32 +511,45 @@ def cmd_cmd(args: argparse.Namespace) -> int:
 
 
 def _wait_idle(session: Any, rid: str, timeout: float, reply_timeout: float,
-               as_json: bool) -> int:
-    """Poll status until the mission is no longer active: 0 reached, 1 not, 2 timeout."""
+               as_json: bool, mission: int | None = None) -> int:
+    """Poll status until the mission is no longer active: 0 reached, 1 not, 2 timeout.
+    With `mission`, wait for that one: an older one still shown is waited past, a newer
+    one means it was superseded (1). Timeout 0: one status check."""
     deadline = time.monotonic() + timeout
     status: dict = {}
-    while time.monotonic() < deadline:
+    first = True
+    while True:
+        # The first check may take the whole reply timeout (routes still forming).
+        wait = reply_timeout if first else min(reply_timeout,
+                                               max(0.2, deadline - time.monotonic()))
+        first = False
         try:
-            reply = _call_retrying(session, rid, "status", None, None,
-                                   min(reply_timeout, max(0.2, deadline - time.monotonic())))
+            reply = _call_retrying(session, rid, "status", None, None, wait)
         except CommandError as exc:
             sys.stderr.write(f"virgort cmd: {exc}\n")
             return EXIT_USAGE
-        if not reply.get("ok"):
-            if (reply.get("error") or {}).get("code") == "busy":
-                time.sleep(0.2)
-                continue
+        busy = not reply.get("ok") and (reply.get("error") or {}).get("code") == "busy"
+        if not reply.get("ok") and not busy:
             _print_reply(reply, as_json)
             return EXIT_USAGE
-        status = reply.get("data") or {}
-        state = (status.get("mission") or {}).get("state")
-        if state != "active":
-            out = {"state": state, "pose": status.get("pose"),
-                   "safe_stop": status.get("safe_stop"), "estop": status.get("estop")}
-            sys.stdout.write(json.dumps(out, indent=2 if as_json else None) + "\n")
-            return EXIT_OK if state == "reached" else EXIT_FAIL
+        if not busy:
+            status = reply.get("data") or {}
+            m = status.get("mission") or {}
+            state, mid = m.get("state"), m.get("id")
+            if mission is not None and isinstance(mid, int) and mid > mission:
+                state = "superseded"
+            waiting = state == "active" or (
+                mission is not None and isinstance(mid, int) and mid < mission)
+            if not waiting:
+                out = {"state": state, "mission": mid, "pose": status.get("pose"),
+                       "safe_stop": status.get("safe_stop"), "estop": status.get("estop")}
+                sys.stdout.write(json.dumps(out, indent=2 if as_json else None) + "\n")
+                return EXIT_OK if state == "reached" else EXIT_FAIL
+        if time.monotonic() + 0.2 >= deadline:
+            break
         time.sleep(0.2)
-    sys.stderr.write(f"virgort cmd: wait-idle: mission still active after {timeout:.0f} s\n")
+    what = "mission" if mission is None else f"mission {mission}"
+    sys.stderr.write(f"virgort cmd: wait-idle: {what} still active after {timeout:g} s\n")
     return EXIT_USAGE
 
 

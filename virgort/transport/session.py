@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import re
 from collections.abc import Sequence
 from typing import Any
 
@@ -105,11 +106,44 @@ def build_zenoh_config(
     return conf
 
 
+_RUST_WHERE = re.compile(r"\s+at\s+\S+\.rs:\d+(:\d+)?")
+
+
+def _secured(conf: zenoh.Config) -> str | None:
+    """"user/password" or "TLS" when `conf` authenticates that way, else None."""
+    def get(key: str) -> Any:
+        try:
+            return json.loads(conf.get_json(key))
+        except Exception:  # an unknown key in this zenoh version: not configured
+            return None
+
+    tls = get("transport/link/tls") or {}
+    if isinstance(tls, dict) and any(tls.get(k) for k in (
+            "root_ca_certificate", "connect_certificate", "listen_certificate")):
+        return "TLS"
+    if get("transport/auth/usrpwd/user"):
+        return "user/password"
+    return None
+
+
+def explain_open_error(conf: zenoh.Config, exc: BaseException) -> str:
+    """Zenoh's open error in words for a user: no Rust source paths, and a hint when
+    the session authenticates (a wrong password or certificate only shows as
+    "Unable to connect")."""
+    msg = _RUST_WHERE.sub("", str(exc)).strip()
+    how = _secured(conf)
+    if how is not None and "connect" in msg.lower():
+        what = "the user and password" if how == "user/password" else "the certificates"
+        msg += (f" (the router refused the session or is not there: {how} authentication "
+                f"failed? check {what} in the zenoh config)")
+    return f"cannot open zenoh session: {msg}"
+
+
 def _open(conf: zenoh.Config) -> zenoh.Session:
     try:
         return zenoh.open(conf)
     except Exception as exc:
-        raise TransportError(f"cannot open zenoh session: {exc}") from exc
+        raise TransportError(explain_open_error(conf, exc)) from exc
 
 
 def open_session(zc: ZenohConfig) -> zenoh.Session:
