@@ -52,6 +52,10 @@ def flood(hub: str, robot: str, rate_hz: float, seconds: float) -> dict[str, Any
         with lock:
             counts[code] = counts.get(code, 0) + 1
 
+    import signal
+
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())  # the bench is done: report
     session = _session(hub)
     try:
         period = 1.0 / rate_hz
@@ -59,7 +63,7 @@ def flood(hub: str, robot: str, rate_hz: float, seconds: float) -> dict[str, Any
         sent = 0
         sys.stdout.write("flooding\n")
         sys.stdout.flush()
-        while (now := time.monotonic()) - t0 < seconds:
+        while (now := time.monotonic()) - t0 < seconds and not stop.is_set():
             due = int((now - t0) * rate_hz) + 1  # catch up after a stall: rate, not gaps
             while sent < due:
                 session.get(key, handler=on_reply, timeout=2.0)
@@ -97,6 +101,8 @@ class Flooder:
         raise BenchError("flooder never started")
 
     def result(self, timeout: float = 60.0) -> dict[str, Any]:
+        """Stop the flood and return its counts."""
+        self.child.proc.terminate()
         out, _ = self.child.proc.communicate(timeout=timeout)
         for line in reversed(out.splitlines()):
             if line.startswith("{"):
@@ -192,7 +198,7 @@ def measure(tries: int, robot: str = "r1", flood_hz: float = FLOOD_HZ,
         try:
             _wait(lambda: _ok(session, robot, "status").get("link_ok"), 15, "no plant link")
             # Each try: drive, flood, estop, reset. The flood runs across all tries.
-            flooder = Flooder(fleet, robot, flood_hz, seconds=3.0 + 2.5 * tries)
+            flooder = Flooder(fleet, robot, flood_hz, seconds=30.0 + 5.0 * tries)
             flooder.wait_started()
             time.sleep(0.5)  # the flood is in full swing (the bucket long empty)
             for i in range(tries):

@@ -165,6 +165,9 @@ def error_reply(code: str, message: str, field: str | None = None) -> bytes:
                                                "field": field}})
 
 
+_RATE_LIMITED = error_reply("busy", "rate limit exceeded; retry later")
+
+
 class TokenBucket:
     """`rate` tokens per second up to `burst`; thread-safe; time from `now()`."""
 
@@ -234,7 +237,7 @@ class CommandServer:
                 return
             if not self._bucket.take():
                 self._count("busy")
-                self._answer(query, error_reply("busy", "rate limit exceeded; retry later"))
+                self._answer(query, _RATE_LIMITED)  # built once: a flood is mostly these
                 return
             payload = query.payload.to_bytes() if query.payload is not None else b""
             try:
