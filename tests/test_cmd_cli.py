@@ -152,3 +152,13 @@ def test_status_right_after_goto_shows_the_new_mission(robot):
         assert _wait_idle(s, robot.robot, 30.0, 5.0, False) == 0
         st = client.data_or_raise(client.call(s, robot.robot, "status", timeout_s=10))
         assert st["mission"]["id"] == rep["mission"] and st["mission"]["state"] == "reached"
+
+
+def test_missing_certificate_is_named(tmp_path):
+    text = (ROOT / "config/zenoh/client-tls-operator.json5").read_text()
+    bad = tmp_path / "client-tls-bad.json5"
+    bad.write_text(text.replace("config/zenoh/certs/", str(tmp_path / "nowhere") + "/"))
+    r = _cmd("--zenoh-config", str(bad), "--connect", f"tls/127.0.0.1:{free_tcp_port()}",
+             "status")
+    err = _one_line_error(r, "TLS file(s) not found", "nowhere/ca.pem")
+    assert ".rs:" not in err, err

@@ -126,11 +126,29 @@ def _secured(conf: zenoh.Config) -> str | None:
     return None
 
 
+def _missing_tls_files(conf: zenoh.Config) -> list[str]:
+    """The TLS certificate and key files the config names and that do not exist."""
+    import os
+
+    try:
+        tls = json.loads(conf.get_json("transport/link/tls")) or {}
+    except Exception:
+        return []
+    names = ("root_ca_certificate", "connect_certificate", "connect_private_key",
+             "listen_certificate", "listen_private_key")
+    return [str(tls[k]) for k in names
+            if isinstance(tls.get(k), str) and not os.path.exists(tls[k])]
+
+
 def explain_open_error(conf: zenoh.Config, exc: BaseException) -> str:
     """Zenoh's open error in words for a user: no Rust source paths, and a hint when
     the session authenticates (a wrong password or certificate only shows as
     "Unable to connect")."""
     msg = _RUST_WHERE.sub("", str(exc)).strip()
+    missing = _missing_tls_files(conf)
+    if missing:
+        return (f"cannot open zenoh session: TLS file(s) not found: {', '.join(missing)} "
+                f"({msg})")
     how = _secured(conf)
     if how is not None and "connect" in msg.lower():
         what = "the user and password" if how == "user/password" else "the certificates"
