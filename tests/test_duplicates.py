@@ -38,8 +38,30 @@ def procs():
 
 
 def _status(p) -> dict:
+    from virgort.cli.net import _call_retrying  # asks again while routes are forming
+
     with p.session() as s:
-        return client.data_or_raise(client.call(s, p.robot, "status", timeout_s=5.0))
+        return client.data_or_raise(_call_retrying(s, p.robot, "status", None, None, 15.0))
+
+
+def wait_ready(p, timeout: float = 20.0) -> None:
+    """Until the runtime would accept a goto (plant link up, inputs fresh: `hold` null)."""
+    with p.session() as s:
+        t0 = time.monotonic()
+        while True:
+            try:
+                st = client.data_or_raise(client.call(s, p.robot, "status", timeout_s=2.0))
+                if st.get("hold") is None:
+                    return
+            except Exception as exc:  # not up yet
+                st = {"error": str(exc)}
+            assert time.monotonic() - t0 < timeout, f"runtime never ready: {st}"
+            time.sleep(0.1)
+
+
+def start_mission(p, w) -> None:
+    wait_ready(p)
+    _start_mission(p, w)
 
 
 def test_second_runtime_for_one_robot_refuses_to_start(procs):
@@ -66,7 +88,7 @@ def test_two_runtimes_racing_both_hold_until_one_is_gone(procs):
     zc = ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,))
     with p.session() as s:
         w = Watch(s, p.robot)
-        _start_mission(p, w)  # the process runtime drives the robot
+        start_mission(p, w)  # the process runtime drives the robot
 
         async def main() -> tuple[dict, dict, dict]:
             with open_session(zc) as sb:

@@ -10,8 +10,9 @@ import time
 
 import pytest
 
+from tests.test_duplicates import start_mission
 from tests.test_hil_bridge import _events, _start, _until
-from tests.test_zenoh_cli import Procs, Watch, _start_mission, _wait
+from tests.test_zenoh_cli import Procs, Watch, _wait
 from virgort.config import ZenohConfig
 from virgort.messages import WheelCommand
 from virgort.runtime.clock import MonotonicClock
@@ -28,7 +29,7 @@ def test_run_mid_motion_signal_stops_wheels_and_exits_0(sig):
     try:
         with p.session() as s:
             w = Watch(s, "r1")
-            _start_mission(p, w)
+            start_mission(p, w)
             t0 = time.monotonic()
             p.procs["run"].send_signal(sig)
             rc = p.procs["run"].wait(10)
