@@ -131,8 +131,28 @@ class Watch:
         return None
 
 
+def _ready(p: Procs, robot: str | None = None, timeout: float = 20.0) -> None:
+    """Until the runtime would accept a goto: a goto while it is held (no plant link
+    yet, inputs not fresh) is refused, not queued."""
+    from virgort.transport import client
+
+    robot = robot or p.robot
+    with p.session() as s:
+        t0 = time.monotonic()
+        while True:
+            try:
+                st = client.data_or_raise(client.call(s, robot, "status", timeout_s=2.0))
+                if st.get("hold") is None:
+                    return
+            except Exception as exc:  # not up yet
+                st = {"error": str(exc)}
+            assert time.monotonic() - t0 < timeout, f"{robot} never ready: {st}"
+            time.sleep(0.1)
+
+
 def _start_mission(p: Procs, w: Watch, x: str = "0.6", y: str = "0.0") -> None:
     assert _wait(lambda: any(a for _, a in w.runtime_alive), 15), "runtime never came up"
+    _ready(p)
     r = p.cmd("goto", x, y)
     assert r.returncode == 0, r.stdout + r.stderr
     assert _wait(w.moving, 10), "robot never moved"
@@ -144,6 +164,7 @@ def test_goto_then_wait_idle_reaches_target(procs):
     with p.session() as s:
         w = Watch(s, "r1")
         assert _wait(lambda: any(a for _, a in w.runtime_alive), 15)
+        _ready(p)
         t0 = time.monotonic()
         r = p.cmd("goto", "0.15", "0.05")
         assert r.returncode == 0, r.stdout + r.stderr
@@ -258,6 +279,7 @@ def test_paper_scenario_over_zenoh(procs, name):
     with p.session() as s:
         w = Watch(s, "r1")
         assert _wait(lambda: any(a for _, a in w.runtime_alive), 15)
+        _ready(p)
         t0 = time.monotonic()
         r = p.cmd("waypoints", *words)
         assert r.returncode == 0, r.stdout + r.stderr
@@ -301,6 +323,8 @@ def test_one_run_process_serves_several_robots(procs) -> None:
     """`virgort run --robot r1 --robot r2` runs both runtimes in one process: each answers
     its own commands and reaches its own target in its own lane; SIGTERM stops both and exits 0."""
     p = procs(robot="r1", sim_args=["--robot", "r2"], run_args=["--robot", "r2"])
+    _ready(p, "r1")
+    _ready(p, "r2")
     assert p.cmd("goto", "0.12", "0.0").returncode == 0
     other = subprocess.run(
         [sys.executable, "-m", "virgort", "cmd", "--robot", "r2", "goto", "0.12", "0.17",
