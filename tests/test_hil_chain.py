@@ -63,6 +63,24 @@ class Chain:
         assert out.returncode == 0, out.stderr
         return json.loads(out.stdout)["data"]
 
+    def ready(self, timeout: float = 30.0) -> None:
+        """Until the runtime would accept a goto (a goto while it is held, before the
+        bridge's link is up, is refused rather than queued)."""
+        from virgort.transport import client
+
+        with self.session() as s:
+            t0 = time.monotonic()
+            while True:
+                try:
+                    st = client.data_or_raise(client.call(s, self.robot, "status",
+                                                          timeout_s=2.0))
+                    if st.get("hold") is None:
+                        return
+                except Exception as exc:  # not up yet
+                    st = {"error": str(exc)}
+                assert time.monotonic() - t0 < timeout, f"never ready: {st}"
+                time.sleep(0.1)
+
     def session(self):
         hub = f"tcp/127.0.0.1:{self.port}"
         return open_session(ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,)))
@@ -160,6 +178,7 @@ def test_paper_scenario_through_faulty_serial_reaches_its_target(chain, tmp_path
     faults = ["--corrupt-rate", "0.01", "--drop-rate", "0.01",
               "--rx-corrupt-rate", "0.01", "--rx-drop-rate", "0.01"]
     c = chain("hilp", ["--scenario", str(scen), *faults], ["--scenario", str(scen)])
+    c.ready()
     out = c.cmd("goto", "0.8", "0.0")
     assert out.returncode == 0, out.stdout + out.stderr
     t_go = time.monotonic()
@@ -193,6 +212,7 @@ def test_corrupt_commands_are_counted_and_never_acted_on(chain):
     """With 10 % of bridge→firmware frames hit by a bit error, the firmware counts CRC
     errors, reports them on Zenoh, and only ever applies wheel targets the runtime sent."""
     c = chain("hilc", ["--rx-corrupt-rate", "0.1", "--log-targets"])
+    c.ready()
     out = c.cmd("goto", "0.1", "0.0")
     assert out.returncode == 0, out.stdout + out.stderr
     idle = c.cmd("wait-idle", "--timeout", "30", timeout=40)
@@ -223,6 +243,7 @@ def test_chain_recovers_after_a_firmware_reset(chain):
     c = chain("hilr", [])
     with c.session() as s:
         w = Watch(s, "hilr")
+        c.ready()
         assert c.cmd("goto", "0.2", "0.0").returncode == 0
         assert _wait(lambda: w.x() > 0.06, 20)
         c.fw.send_signal(signal.SIGUSR1)
@@ -249,6 +270,7 @@ def test_chain_recovers_after_the_port_disappears(chain):
     c = chain("hild", ["--disconnect-for", "1.2"])  # not a multiple of the 0.5 s retry
     with c.session() as s:
         w = Watch(s, "hild")
+        c.ready()
         assert c.cmd("goto", "0.2", "0.0").returncode == 0
         assert _wait(lambda: w.x() > 0.06, 20)
         c.fw.send_signal(signal.SIGUSR2)
