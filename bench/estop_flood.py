@@ -264,7 +264,7 @@ def _pct(xs: list[float]) -> dict[str, float]:
 
 
 def run(quick: bool) -> dict[str, Any]:
-    m = measure(5 if quick else 30)
+    m = measure(3 if quick else 30)
     zeros = [z for z in m["reply_to_zero_s"] if z is not None]
     firsts = [z for z in m["reply_to_first_estop_cmd_s"] if z is not None]
     return {"tries": m["tries"], "ok": m["codes"].count("ok"), "codes": m["codes"],

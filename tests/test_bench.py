@@ -11,8 +11,8 @@ import pytest
 
 pytestmark = [pytest.mark.slow, pytest.mark.zenoh, pytest.mark.hil]
 
-SECTIONS = ("loop_timing", "stop_latency", "simulation", "magnetics", "codecs", "fleet",
-            "serial")
+SECTIONS = ("loop_timing", "stop_latency", "estop_flood", "simulation", "magnetics",
+            "codecs", "fleet", "serial")
 
 
 def _numbers(obj: object) -> list[float]:
