@@ -36,6 +36,8 @@ def _one_line_error(r: subprocess.CompletedProcess, *needles: str) -> str:
     assert r.returncode == 2, (r.returncode, err, r.stdout)
     assert "Traceback" not in err, err
     assert len(err.strip().splitlines()) == 1, err
+    assert "error" in err, err
+    assert r.stdout == b"", r.stdout
     for n in needles:
         assert n in err, err
     return err
@@ -97,11 +99,14 @@ def robot():
         p.close()
 
 
-def test_non_utf8_payload_is_sent_and_refused_cleanly(robot):
-    r = _cmd(b"call", b"goto", b"--payload", b"\xff\xfe{", port=robot.port)
-    out = r.stdout.decode()
-    assert r.returncode == 2 and "Traceback" not in r.stderr.decode(), r
-    reply = json.loads(out)
+def test_non_utf8_payload_is_refused_and_raw_bytes_go_by_file(robot):
+    """Bytes that are not UTF-8 in --payload: one line naming the flag; through
+    --payload-file they are sent unchanged and the runtime refuses them cleanly."""
+    _one_line_error(_cmd(b"call", b"goto", b"--payload", b"\xff\xfe{", port=robot.port),
+                    "--payload", "not UTF-8")
+    r = _cmd("call", "goto", "--payload-file", "-", port=robot.port, stdin=b"\xff\xfe{")
+    assert r.returncode == 2 and b"Traceback" not in r.stderr, r
+    reply = json.loads(r.stdout)
     assert reply["ok"] is False and reply["error"]["code"] == "bad_request", reply
 
 
@@ -119,6 +124,7 @@ def test_wait_idle_timeout_zero_is_one_check(robot):
     r = _cmd("wait-idle", "--timeout", "0", port=robot.port)
     took = time.monotonic() - t0
     assert r.returncode == 2 and b"still active after 0 s" in r.stderr, r
+    assert b"error" in r.stderr
     assert took < 10, took
 
 

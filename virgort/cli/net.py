@@ -106,7 +106,8 @@ def _robot_cfg(args: argparse.Namespace, robot: str | None) -> VirgoConfig:
         try:
             check_robot_id(robot)
         except ValueError as exc:
-            raise CommandError("bad_request", f"--robot: {exc}", field="robot") from exc
+            raise CommandError("bad_request", f"--robot (robot_id): {exc}",
+                               field="robot") from exc
         cfg = with_overrides(cfg, {"robot_id": robot})
     return cfg
 
@@ -475,8 +476,11 @@ def _call_payload(args: argparse.Namespace) -> tuple[str, bytes]:
         except OSError as exc:
             raise CommandError("bad_request", f"--payload-file {args.payload_file}: "
                                f"{exc.strerror or exc}", field="payload_file") from exc
-    # Bytes that are not UTF-8 reach Python as surrogate escapes: send them unchanged.
-    return verb, (args.payload or "").encode("utf-8", "surrogateescape")
+    try:
+        return verb, (args.payload or "").encode("utf-8")
+    except UnicodeEncodeError as exc:  # argv bytes that are not UTF-8 (surrogate escapes)
+        raise CommandError("bad_request", "--payload: not UTF-8 text (send raw bytes with "
+                           "--payload-file FILE or -)", field="payload") from exc
 
 
 def cmd_cmd(args: argparse.Namespace) -> int:
@@ -484,7 +488,7 @@ def cmd_cmd(args: argparse.Namespace) -> int:
         _check_cmd_args(args)
         cfg = _robot_cfg(args, args.robot)
     except CommandError as exc:
-        sys.stderr.write(f"virgort cmd: {exc}\n")
+        sys.stderr.write(f"virgort cmd: error: {exc}\n")
         return EXIT_USAGE
     zc = zenoh_config_from_args(cfg.zenoh, args)
     rid = cfg.robot_id
@@ -504,7 +508,7 @@ def cmd_cmd(args: argparse.Namespace) -> int:
         with open_session(zc) as session:
             reply = _call_retrying(session, rid, verb, body, None, timeout_s)
     except CommandError as exc:
-        sys.stderr.write(f"virgort cmd: {exc}\n")
+        sys.stderr.write(f"virgort cmd: error: {exc}\n")
         return EXIT_USAGE
     _print_reply(reply, args.json)
     return EXIT_OK if reply.get("ok") else EXIT_USAGE
@@ -526,7 +530,7 @@ def _wait_idle(session: Any, rid: str, timeout: float, reply_timeout: float,
         try:
             reply = _call_retrying(session, rid, "status", None, None, wait)
         except CommandError as exc:
-            sys.stderr.write(f"virgort cmd: {exc}\n")
+            sys.stderr.write(f"virgort cmd: error: {exc}\n")
             return EXIT_USAGE
         busy = not reply.get("ok") and (reply.get("error") or {}).get("code") == "busy"
         if not reply.get("ok") and not busy:
@@ -549,7 +553,8 @@ def _wait_idle(session: Any, rid: str, timeout: float, reply_timeout: float,
             break
         time.sleep(0.2)
     what = "mission" if mission is None else f"mission {mission}"
-    sys.stderr.write(f"virgort cmd: wait-idle: {what} still active after {timeout:g} s\n")
+    sys.stderr.write(f"virgort cmd: error: wait-idle: {what} still active after "
+                     f"{timeout:g} s\n")
     return EXIT_USAGE
 
 
