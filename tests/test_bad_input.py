@@ -5,8 +5,7 @@ One row per case. `virgort …` rows run `python -m virgort`, `fw …` rows run
 `python -m hil.mock_firmware`, both with the repository root as the working directory.
 Placeholders: {garbage} 2 kB of random bytes, {bom} a file starting `\\xff\\xfe[robot]`,
 {latin1} TOML text in Latin-1, {file} an existing plain file, {paper} a shipped scenario.
-Rows whose fix belongs to another branch are strict xfails, so they fail the moment that
-fix lands and their mark must then go.
+New cases are one more row.
 """
 
 from __future__ import annotations
@@ -33,11 +32,9 @@ LOOPBACK = ("--no-multicast-scouting", "--listen", "tcp/127.0.0.1:0", "--set",
             "zenoh.connect=[]")
 
 
-def _other(area: str, *row: object) -> object:
-    marks = [pytest.mark.xfail(strict=True, reason=f"fixed in the {area} branch")]
-    if area == "net":
-        marks.append(pytest.mark.zenoh)  # a broken `cmd` may open a (loopback) session
-    return pytest.param(*row, marks=marks)
+def _cmd(*row: object) -> object:
+    """A `virgort cmd` row: it may open a (loopback) Zenoh session."""
+    return pytest.param(*row, marks=[pytest.mark.zenoh])
 
 
 CASES = [
@@ -110,17 +107,13 @@ CASES = [
     ("fw --scenario {garbage}", "garbage.toml"),
     ("virgort scenario {paper} --set sim.seed=-1", "sim.seed"),
     ("virgort batch {paper} --runs 2 --seed -1", "seed"),
-    # -- virgort cmd: fixed by net (each row below)
-    # fixed by net
-    _other("net", ["virgort", "cmd", "--robot", "r1", "call", "GOTO", "--payload", "{}",
+    # -- virgort cmd (these may open a loopback session: marked zenoh)
+    _cmd(["virgort", "cmd", "--robot", "r1", "call", "GOTO", "--payload", "{{}}",
                    *LOOPBACK], "GOTO"),
-    # fixed by net
-    _other("net", ["virgort", "cmd", "--robot", "r1", "call", "goto", "--payload",
+    _cmd(["virgort", "cmd", "--robot", "r1", "call", "goto", "--payload",
                    b"\xff\xfe{", *LOOPBACK], "payload"),
-    # fixed by net
-    _other("net", ["virgort", "cmd", "--robot", "", "status", *LOOPBACK], "robot"),
-    # fixed by net
-    _other("net", ["virgort", "cmd", "--robot", "r1", "wait-idle", "--timeout", "-1",
+    _cmd(["virgort", "cmd", "--robot", "", "status", *LOOPBACK], "robot"),
+    _cmd(["virgort", "cmd", "--robot", "r1", "wait-idle", "--timeout", "-1",
                    *LOOPBACK], "timeout"),
 ]
 

@@ -1,7 +1,8 @@
 """`virgort bridge --robot ID --serial PORT`: put a real robot's serial link on Zenoh.
 
 Wires `SerialLink` + `SerialBridge` to a `PlantServer` on a session opened with the
-common Zenoh flags. SIGINT/SIGTERM send zero wheels, then exit 0.
+common Zenoh flags. SIGINT, SIGTERM, SIGHUP (every catchable terminating signal, see
+`virgort.cli.net.STOP_SIGNALS`) send zero wheels, then exit 0.
 """
 
 from __future__ import annotations
@@ -10,10 +11,10 @@ import argparse
 import asyncio
 import contextlib
 import logging
-import signal
 import sys
 
 from virgort.cli.common import EXIT_OK, EXIT_USAGE, config_from_args, ranged
+from virgort.cli.net import STOP_SIGNALS
 from virgort.config import with_overrides
 from virgort.errors import TransportError
 from virgort.serial.link import BAUD_MAX, BAUD_MIN
@@ -48,7 +49,7 @@ async def _serve(cfg, robot_id: str, port: str, baud: int, zc) -> int:
 
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in STOP_SIGNALS:  # SIGHUP and the rest too: zero wheels, exit 0
         loop.add_signal_handler(sig, stop.set)
     session = await asyncio.to_thread(open_session, zc)
     with session, PlantServer(session, robot_id) as server:
