@@ -270,3 +270,30 @@ def test_done_has_hysteresis_at_the_zone_edge(offset: float, stays_done: bool) -
     assert (new.mode is av.Mode.DONE) is stays_done
     if stays_done:
         assert out.left == 0.0 and out.right == 0.0
+
+
+@pytest.mark.parametrize(("cruise", "zero_at_once"), [(0.03, True), (0.06, False)])
+def test_estop_commands_zero_at_once_below_the_stability_speed(cruise: float,
+                                                                zero_at_once: bool) -> None:
+    """At 3 cm/s (below the 4 cm/s stability speed) the e-stop's own command is (0, 0):
+    the wheels are commanded to zero within the call, not over a few drivetrain ticks.
+    At 6 cm/s it brakes instead, and the ball does not tumble."""
+    cfg = with_overrides(load_config(), {"controller": {"cruise_speed_mps": cruise}})
+
+    async def main():
+        clock, world, plant, rt = _rig(cfg)
+        rt.goto(2.0, 0.0)
+        task = asyncio.create_task(rt.run())
+        await clock.sleep(4.0)
+        n = len(plant.commands)
+        rt.estop()
+        first = plant.commands[n]
+        await clock.sleep(2.0)
+        rt.shutdown()
+        await task
+        return first, world.robots["r1"]
+
+    first, robot = run_virtual(main())
+    assert first.reason == "estop"
+    assert (first.left == 0.0 and first.right == 0.0) is zero_at_once, first
+    assert robot.tumble is None

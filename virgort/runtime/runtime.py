@@ -259,9 +259,11 @@ class Runtime:
 
     def estop(self) -> None:
         """Latched emergency stop: the wheels go to zero now, from the caller's context,
-        as fast as the ball allows without tumbling (a tumble is the worse outcome)."""
+        as fast as the ball allows without tumbling (a tumble is the worse outcome):
+        at or below the stability speed the command is zero at once (the motors then stop
+        as fast as they can); above it, a braking ramp."""
         self._estop = True
-        self._preempt(av.WheelTarget(0.0, 0.0, self._protective(), "estop"))
+        self._preempt(av.WheelTarget(0.0, 0.0, self._estop_decel(), "estop"))
         self._emit({"type": "estop"})
 
     def reset(self) -> None:
@@ -611,10 +613,14 @@ class Runtime:
         if self._shutdown.is_set():
             target = av.WheelTarget(0.0, 0.0, self._protective(), "shutdown")
         elif self._estop:
-            target = av.WheelTarget(0.0, 0.0, self._protective(), "estop")
+            target = av.WheelTarget(0.0, 0.0, self._estop_decel(), "estop")
         elif self.safe_stop is not None:
             target = av.WheelTarget(0.0, 0.0, self._protective(), f"safe_stop:{self.safe_stop}")
         self._drive(now, target)
+
+    def _estop_decel(self) -> float:
+        speed = 0.5 * abs(self._cmd_left + self._cmd_right)
+        return math.inf if speed <= self.p.stability_speed else self.p.brake_decel
 
     def _protective(self) -> float:
         speed = 0.5 * abs(self._cmd_left + self._cmd_right)
