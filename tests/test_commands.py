@@ -321,3 +321,15 @@ def test_status_can_reset_task_stats(rig) -> None:
     assert ("reset_stats",) in rig.fake.calls
     bad = rig.call("status", {"reset_stats": "yes"})
     assert bad["ok"] is False and bad["error"]["field"] == "reset_stats"
+
+
+@pytest.mark.parametrize("verb", ["estop", "stop"])
+@pytest.mark.parametrize("raw", [b"{not json", b'{"force": true}', b"\xff\xfe", b"[1]"])
+def test_a_malformed_stop_still_stops(rig, verb, raw):
+    """A stop takes no arguments: whatever its payload, it is executed and answered ok
+    (an e-stop must always get through)."""
+    n = len(rig.fake.calls)
+    rep = rig.call(verb, raw=raw)
+    assert rep["ok"] is True, rep
+    assert rig.fake.calls[n:] == [(verb,)]
+    rig.call("reset")

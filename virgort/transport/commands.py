@@ -208,7 +208,7 @@ class CommandServer:
         self._lock = threading.Lock()
         self._priority: deque[tuple[zenoh.Query, str, _Req]] = deque()  # stops, not yet run
         self.counters: dict[str, int] = {"queries": 0, "ok": 0, "rejected": 0, "busy": 0,
-                                         "internal": 0, "priority": 0}
+                                         "internal": 0, "priority": 0, "bad_payload_stops": 0}
         try:
             self._queryable = session.declare_queryable(self.keys.cmd_all, self._on_query)
         except zenoh.ZError as exc:
@@ -273,11 +273,14 @@ class CommandServer:
     def _on_priority(self, query: zenoh.Query, verb: str) -> None:
         """A stop (Zenoh's thread): no bucket, no cap; queued ahead of ordinary work."""
         payload = query.payload.to_bytes() if query.payload is not None else b""
+        req: _Req = EmptyReq()
         try:
             req = parse_request(verb, payload, self._cfg)
         except CommandError as exc:
-            self._reject(query, exc)
-            return
+            # A stop takes no arguments: a malformed one still stops the robot (an e-stop
+            # must always get through); the payload is ignored and the log says why.
+            log.warning("%s with an invalid payload (ignored, stopping anyway): %s", verb, exc)
+            self._count("bad_payload_stops")
         with self._lock:
             self._priority.append((query, verb, req))
             self.counters["priority"] += 1
