@@ -41,6 +41,11 @@ def _start(fw_args: list[str], hub: str, robot: str):
     return fw, br
 
 
+def _events(err: str) -> list[dict]:
+    """The firmware's JSON event lines in its stderr (test_signals reads them too)."""
+    return [json.loads(x) for x in err.splitlines() if x.startswith("{")]
+
+
 class FwEvents:
     """The firmware's JSON events as it writes them (it flushes each line), so a test
     can wait for one instead of sleeping."""
