@@ -35,6 +35,8 @@ STOP_SIGNALS = tuple(getattr(signal, name) for name in (
     "SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2", "SIGALRM", "SIGXCPU",
     "SIGXFSZ", "SIGPWR") if hasattr(signal, name))
 STARTUP_QUERY_S = 1.0  # how long `virgort run` asks who else runs its robot
+STARTUP_QUERIES = 3  # asked this many times within it (peers connect one by one)
+CONNECT_WAIT_S = 3.0  # at most this long for a first peer or router before asking
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -297,18 +299,33 @@ async def _serve_robot(session: Any, cfg: VirgoConfig, loop: asyncio.AbstractEve
 
 
 def _live_runtimes(session: Any, robot_id: str, timeout_s: float) -> list[str]:
-    """Keys of the runtime liveliness tokens alive for `robot_id` now."""
+    """Keys of the runtime liveliness tokens alive for `robot_id` now.
+
+    A query sent before the session has any peer or router reaches nobody and finds
+    nothing (seen on a loaded machine: 3 of 4 duplicates started). So first wait, up to
+    CONNECT_WAIT_S, for a first connection, then ask a few times over `timeout_s`: a peer
+    learnt by gossip may connect a moment after the first one."""
     from virgort.transport.keys import RobotKeys
 
-    found = []
-    try:
-        for reply in session.liveliness().get(RobotKeys(robot_id).alive_runtime,
-                                              timeout=timeout_s):
-            if reply.ok is not None:
-                found.append(str(reply.ok.key_expr))
-    except Exception as exc:  # zenoh.ZError; the conflict check in the loop still holds
-        log.warning("run: liveliness query for %s failed: %s", robot_id, exc)
-    return found
+    deadline = time.monotonic() + CONNECT_WAIT_S
+    while not (list(session.info.peers_zid()) or list(session.info.routers_zid())):
+        if time.monotonic() >= deadline:
+            return []  # alone: nobody to ask (a later one is caught as a conflict)
+        time.sleep(0.02)
+    found: set[str] = set()
+    end = time.monotonic() + timeout_s
+    for _ in range(STARTUP_QUERIES):
+        try:
+            for reply in session.liveliness().get(RobotKeys(robot_id).alive_runtime,
+                                                  timeout=max(0.1, end - time.monotonic())):
+                if reply.ok is not None:
+                    found.add(str(reply.ok.key_expr))
+        except Exception as exc:  # zenoh.ZError; the conflict check in the loop still holds
+            log.warning("run: liveliness query for %s failed: %s", robot_id, exc)
+        if found or time.monotonic() >= end:
+            break
+        time.sleep(timeout_s / (2 * STARTUP_QUERIES))
+    return sorted(found)
 
 
 async def _run_main(cfgs: list[VirgoConfig], zc: Any) -> int:
