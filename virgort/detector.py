@@ -13,9 +13,7 @@ from dataclasses import dataclass
 from virgort.config import DetectorConfig
 from virgort.magnetics import inverse
 from virgort.messages import Detection, MagSample
-
-UT = 1e-6  # tesla per microtesla
-
+from virgort.units import UT
 
 # ---------------------------------------------------------------------------
 # Pure laws

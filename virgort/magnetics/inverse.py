@@ -11,8 +11,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-UT = 1e-6
-CM = 1e-2
+from virgort.units import CM, UT
 
 
 def approach_angle(dB: ArrayLike) -> float:

@@ -16,6 +16,7 @@ from virgort.config import VirgoConfig
 from virgort.errors import VirgortError
 from virgort.messages import MagSample, PlantStatus, Pose
 from virgort.sim.geometry import Box, Obstacle, Wall, nearest_point
+from virgort.units import UT
 
 # The world's own names, and those of the modules split out of it that callers have always
 # imported from here (`from virgort.sim.world import Box, SimWorld`).
@@ -29,7 +30,6 @@ __all__ = [
     "nearest_point",
 ]
 
-UT = 1e-6  # tesla per µT
 MU0_4PI = 1e-7
 NEAR_M = 0.02  # below this clearance every physics step checks contacts exactly
 FAR_CHECK_STEPS = 10
