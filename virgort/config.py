@@ -378,10 +378,11 @@ class SimConfig(Section):
         0.3, ge=0,
         description="Obstacles whose field at the sensor would be below this are skipped, µT.",
     )
-    field_model: Literal["auto", "model", "model_exact", "law"] = Field(
-        "auto",
+    field_model: Literal["model", "model_exact", "law", "auto"] = Field(
+        "model",
         description="Obstacle field: `model` (virgort.magnetics, tabulated), `model_exact` "
-        "(evaluated every sample), `law` (eq. 6 fallback), `auto` (model when importable).",
+        "(evaluated every sample), `law` (eq. 6 approximation); `auto`, an older name, "
+        "means `model`.",
     )
 
 
