@@ -14,6 +14,7 @@ import numpy as np
 from virgort.config import VirgoConfig
 from virgort.errors import VirgortError
 from virgort.messages import MagSample, PlantStatus, Pose
+from virgort.sim.ball import BallParams, BallState, Drive, step_ball
 from virgort.sim.field import (
     FieldModel,
     LawFieldModel,
@@ -121,6 +122,7 @@ class SimWorld:
         self.radius = cfg.robot.shell_radius_m
         self.track = cfg.robot.track_m
         self.max_wheel = cfg.robot.max_wheel_speed_mps
+        self.ball = BallParams.from_config(cfg)
         self.robots: dict[str, SimRobot] = {}
         self._order: list[SimRobot] = []
         self._rngs: list[np.random.Generator] = []
@@ -236,47 +238,26 @@ class SimWorld:
         self._emit_status(now, periodic)
 
     def _move(self, r: SimRobot, now: float, dt: float) -> None:
-        sim = self.cfg.sim
-        if r.tumble is not None:
-            r.left = r.right = r.v = r.omega = 0.0
-            return
-        stale = sim.watchdog and now - r.cmd_t > sim.watchdog_s
-        if stale != r.watchdog_stopped and r.commands:
-            r.watchdog_stopped = stale
+        """Step robot r's ball (`virgort.sim.ball.step_ball`) and record what changed."""
+        was_stopped = r.watchdog_stopped
+        state, tumble = step_ball(
+            BallState(r.x, r.y, r.yaw, r.left, r.right, r.v, r.omega, was_stopped,
+                      r.tumble is not None),
+            Drive(r.target_left, r.target_right, now - r.cmd_t, r.commands > 0),
+            dt, self.ball,
+        )
+        if state.watchdog_stopped != was_stopped:
+            r.watchdog_stopped = state.watchdog_stopped
             r._status_dirty = True
-            if stale:
+            if state.watchdog_stopped:
                 r.watchdog_trips += 1
-        if stale:
-            tl = tr = 0.0
-        else:
-            lim = self.max_wheel
-            tl = min(max(r.target_left, -lim), lim)
-            tr = min(max(r.target_right, -lim), lim)
-        step = sim.motor_accel_mps2 * dt
-        if stale and abs(r.v) > sim.tumble_speed_mps:
-            # Like a careful firmware: a watchdog stop from speed brakes instead of
-            # tumbling the ball; below the stability speed it stops at once.
-            step = min(step, sim.watchdog_decel_mps2 * dt)
-        r.left += min(max(tl - r.left, -step), step)
-        r.right += min(max(tr - r.right, -step), step)
-        v_prev = r.v
-        v = 0.5 * (r.left + r.right)
-        omega = (r.right - r.left) / self.track
-        decel = (abs(v_prev) - abs(v)) / dt
-        if decel > sim.tumble_decel_mps2 and abs(v_prev) > sim.tumble_speed_mps:
-            r.tumble = TumbleEvent(now, abs(v_prev), decel)
-            r.left = r.right = r.v = r.omega = 0.0
+        r.x, r.y, r.yaw = state.x, state.y, state.yaw
+        r.left, r.right, r.v, r.omega = state.left, state.right, state.v, state.omega
+        if tumble is not None:
+            r.tumble = TumbleEvent(now, tumble.speed_mps, tumble.decel_mps2)
             r.target_left = r.target_right = 0.0
             r._status_dirty = True
-            return
-        r.v, r.omega = v, omega
-        if v == 0.0 and omega == 0.0:
-            return
-        mid = r.yaw + 0.5 * omega * dt
-        r.x += v * math.cos(mid) * dt
-        r.y += v * math.sin(mid) * dt
-        r.yaw = math.remainder(r.yaw + omega * dt, math.tau)
-        r.path_length_m += abs(v) * dt
+        r.path_length_m += abs(state.v) * dt
 
     def _collide(self) -> None:
         """Contacts and non-penetration: shells are pushed out of obstacles and apart."""
