@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import Any, Literal
 
 import numpy as np
 
@@ -99,6 +100,7 @@ class SimRobot:
 MagCallback = Callable[[str, MagSample], None]
 PoseCallback = Callable[[str, Pose], None]
 StatusCallback = Callable[[str, PlantStatus], None]
+SampleKind = Literal["mag", "pose", "status"]
 
 
 class SimWorld:
@@ -130,8 +132,10 @@ class SimWorld:
         self._noise_buf: list[list[float]] = []
         self._residual = tuple(float(c) for c in self.field.self_residual())
         self._ranges()
-        self._subs: dict[str, list[tuple[MagCallback | None, PoseCallback | None,
-                                         StatusCallback | None]]] = {}
+        # robot id → one {kind: callback} per subscription, in subscription order.
+        self._subs: dict[str, list[dict[SampleKind, Callable[[str, Any], None]]]] = {}
+        self._samplers: dict[SampleKind, Callable[[SimRobot, float], object]] = {
+            "mag": self.sample_mag, "pose": self.sample_pose, "status": self.status}
         self.started = False
         self.reset_time(start)
 
@@ -182,7 +186,10 @@ class SimWorld:
         Callbacks run inside `advance_to` and must not block."""
         if robot_id not in self.robots:
             raise VirgortError(f"no robot {robot_id!r} in the world")
-        self._subs.setdefault(robot_id, []).append((on_mag, on_pose, on_status))
+        given: tuple[tuple[SampleKind, Callable[[str, Any], None] | None], ...] = (
+            ("mag", on_mag), ("pose", on_pose), ("status", on_status))
+        callbacks = {kind: cb for kind, cb in given if cb is not None}
+        self._subs.setdefault(robot_id, []).append(callbacks)
 
     # -- commands -------------------------------------------------------------
 
@@ -226,16 +233,16 @@ class SimWorld:
                 if not r.parked:
                     r.trace.append((now, r.x, r.y, r.yaw, r.v))
             due["trace"] += period["trace"]
-        for name, emit in (("mag", self._emit_mag), ("pose", self._emit_pose)):
+        for name in ("mag", "pose"):
             if now >= due[name] - 1e-9:
-                emit(now)
+                self._emit(name, now)
                 while due[name] <= now + 1e-9:
                     due[name] += period[name]
         periodic = now >= due["status"] - 1e-9
         if periodic:
             while due["status"] <= now + 1e-9:
                 due["status"] += period["status"]
-        self._emit_status(now, periodic)
+        self._emit("status", now, periodic)
 
     def _move(self, r: SimRobot, now: float, dt: float) -> None:
         """Step robot r's ball (`virgort.sim.ball.step_ball`) and record what changed."""
@@ -415,32 +422,22 @@ class SimWorld:
                       "mag_samples": r.mag_seq, "pose_samples": r.pose_seq},
         )
 
-    def _emit_mag(self, now: float) -> None:
+    def _emit(self, kind: SampleKind, now: float, periodic: bool = True) -> None:
+        """Take each subscribed robot's `kind` sample at `now` (noise drawn and sequence
+        counted even for a subscription without a callback of that kind) and hand it to
+        its callbacks. Statuses go out on the `periodic` beat, or at once on a change."""
+        sample = self._samplers[kind]
         for rid, subs in self._subs.items():
             r = self.robots[rid]
-            sample = self.sample_mag(r, now)
-            for on_mag, _, _ in subs:
-                if on_mag is not None:
-                    on_mag(rid, sample)
-
-    def _emit_pose(self, now: float) -> None:
-        for rid, subs in self._subs.items():
-            r = self.robots[rid]
-            sample = self.sample_pose(r, now)
-            for _, on_pose, _ in subs:
-                if on_pose is not None:
-                    on_pose(rid, sample)
-
-    def _emit_status(self, now: float, periodic: bool) -> None:
-        for rid, subs in self._subs.items():
-            r = self.robots[rid]
-            if not (periodic or r._status_dirty):
-                continue
-            r._status_dirty = False
-            st = self.status(r, now)
-            for _, _, on_status in subs:
-                if on_status is not None:
-                    on_status(rid, st)
+            if kind == "status":
+                if not (periodic or r._status_dirty):
+                    continue
+                r._status_dirty = False
+            value = sample(r, now)
+            for callbacks in subs:
+                cb = callbacks.get(kind)
+                if cb is not None:
+                    cb(rid, value)
 
     # -- results -------------------------------------------------------------
 
