@@ -1,13 +1,18 @@
-"""The simulated world: robots (ball kinematics, motor limits, tumble, watchdog), obstacles,
-contacts and the magnetometer each robot would read. Pure stepping on the world's own time;
-no clock or I/O — `virgort.sim.plant` puts it on a clock and delivers its samples.
+"""The simulated world: robots and obstacles on one fixed physics grid, the magnetometer
+each robot would read, and the samples it hands to subscribers. Pure stepping on the
+world's own time; no clock or I/O — `virgort.sim.plant` puts it on a clock and delivers
+its samples.
+
+The world composes its parts: `sim.geometry` (obstacles), `sim.field` (what they and other
+robots add to the field), `sim.ball` (one ball's physics step: motors, watchdog brake,
+tumble, pose), `sim.contacts` (contacts and non-penetration) and `sim.robot` (each robot's
+record). Names callers have always imported from here are re-exported (`__all__`).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -16,6 +21,7 @@ from virgort.config import VirgoConfig
 from virgort.errors import VirgortError
 from virgort.messages import MagSample, PlantStatus, Pose
 from virgort.sim.ball import BallParams, BallState, Drive, step_ball
+from virgort.sim.contacts import resolve_contacts
 from virgort.sim.field import (
     FieldModel,
     LawFieldModel,
@@ -24,6 +30,7 @@ from virgort.sim.field import (
     make_field_model,
 )
 from virgort.sim.geometry import Box, Obstacle, Wall, nearest_point
+from virgort.sim.robot import SimRobot, TumbleEvent
 from virgort.units import UT
 
 # The world's own names, and those of the modules split out of it that callers have always
@@ -43,59 +50,6 @@ __all__ = [
     "make_field_model",
     "nearest_point",
 ]
-
-NEAR_M = 0.02  # below this clearance every physics step checks contacts exactly
-FAR_CHECK_STEPS = 10
-
-# ---------------------------------------------------------------------------
-# Robots
-
-
-@dataclass(frozen=True, slots=True)
-class TumbleEvent:
-    t: float
-    speed_mps: float
-    decel_mps2: float
-
-
-@dataclass
-class SimRobot:
-    """One ball in the world. Fields are the true state; samples add noise."""
-
-    robot_id: str
-    index: int
-    x: float
-    y: float
-    yaw: float
-    parked: bool = False
-    target_left: float = 0.0
-    target_right: float = 0.0
-    left: float = 0.0  # actual wheel surface speeds, m/s
-    right: float = 0.0
-    v: float = 0.0
-    omega: float = 0.0
-    cmd_t: float = -math.inf
-    commands: int = 0
-    watchdog_stopped: bool = False
-    watchdog_trips: int = 0
-    tumble: TumbleEvent | None = None
-    contact: bool = False
-    contacts: int = 0
-    min_clearance_m: float = math.inf
-    path_length_m: float = 0.0
-    trace: list[tuple[float, float, float, float, float]] = field(default_factory=list)
-    mag_seq: int = 0
-    pose_seq: int = 0
-    status_seq: int = 0
-    # Lower bound on the clearance, so exact checks run only near something.
-    _free_m: float = -1.0
-    _unchecked: int = 0
-    _status_dirty: bool = True
-
-    @property
-    def tumbled(self) -> bool:
-        return self.tumble is not None
-
 
 MagCallback = Callable[[str, MagSample], None]
 PoseCallback = Callable[[str, Pose], None]
@@ -267,55 +221,10 @@ class SimWorld:
         r.path_length_m += abs(state.v) * dt
 
     def _collide(self) -> None:
-        """Contacts and non-penetration: shells are pushed out of obstacles and apart."""
-        radius = self.radius
+        """Contacts and non-penetration (`virgort.sim.contacts`)."""
         # Both this robot and any other may close in by one full-speed step.
         shrink = 2.0 * self.max_wheel * self.dt * 1.5
-        n = len(self._order)
-        for r in self._order:
-            r._free_m -= shrink
-            r._unchecked += 1
-            # Exact checks near anything (contacts, near misses); far away, a look every
-            # FAR_CHECK_STEPS steps keeps min_clearance_m honest to about a centimetre.
-            if r._free_m > NEAR_M and r._unchecked < FAR_CHECK_STEPS:
-                continue
-            r._unchecked = 0
-            best = math.inf
-            for ob in self.obstacles:
-                qx, qy, d = nearest_point(ob, r.x, r.y)
-                gap = d - radius
-                if gap < 0.0:  # penetrating: move the shell back onto the surface
-                    nx, ny = r.x - qx, r.y - qy
-                    norm = math.hypot(nx, ny)
-                    if d < 0.0 or norm < 1e-12:
-                        nx, ny, norm = -nx, -ny, max(norm, 1e-12)
-                    r.x = qx + nx / norm * radius
-                    r.y = qy + ny / norm * radius
-                best = min(best, gap)
-            if n > 1:
-                for o in self._order:
-                    if o is r:
-                        continue
-                    dx, dy = r.x - o.x, r.y - o.y
-                    d = math.hypot(dx, dy)
-                    gap = d - 2 * radius
-                    if gap < 0.0:
-                        push = -gap / 2 + 1e-9
-                        ux, uy = (dx / d, dy / d) if d > 1e-12 else (1.0, 0.0)
-                        r.x += ux * push
-                        r.y += uy * push
-                        o.x -= ux * push
-                        o.y -= uy * push
-                        o._free_m = -1.0
-                    best = min(best, gap)
-            r._free_m = best
-            r.min_clearance_m = min(r.min_clearance_m, max(best, 0.0))
-            touching = best <= 1e-4
-            if touching != r.contact:
-                r.contact = touching
-                r._status_dirty = True
-                if touching:
-                    r.contacts += 1
+        resolve_contacts(self._order, self.obstacles, self.radius, shrink)
 
     # -- samples -------------------------------------------------------------
 
