@@ -1,7 +1,8 @@
 """Differential-drive kinematics of the cart inside the ball, as pure functions.
 
 Used by the pure-pursuit law (body speeds → wheel speeds), by the drivetrain task (rate
-limits) and by the simulated plant (pose integration). SI only: m, s, rad, m/s.
+limits) and by the simulated plant (`forward`: wheel → body speeds; it integrates its pose
+with its own midpoint rule, `virgort.sim.ball`, not `integrate_pose`). SI only.
 """
 
 from __future__ import annotations
