@@ -89,7 +89,8 @@ class SensorAssembly:
         d = np.asarray(points, dtype=float)[..., None, :] - self.centers  # (..., 2, 3)
         local = np.matmul(d[..., None, :], self.rotations)[..., 0, :]  # rows: Rᵀ d
         b_local = prism_field_local(local, self.half, self.polarization)
-        return np.matmul(self.rotations, b_local[..., None])[..., 0].sum(axis=-2)
+        b: FloatArray = np.matmul(self.rotations, b_local[..., None])[..., 0].sum(axis=-2)
+        return b
 
     def field_at_sensor(self) -> FloatArray:
         """The assembly's own field at the magnetometer (zero when ideal), T."""

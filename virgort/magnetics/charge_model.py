@@ -49,7 +49,8 @@ def prism_field_local(p: FloatArray, half: FloatArray, j: FloatArray | float) ->
     hy = np.arcsinh(u / np.sqrt(vw))
     hz = np.arctan(u * v / (w * r))
     out = np.einsum("...kfuv,kfuv->...k", np.stack([hx, hy, hz], axis=-4), _WEIGHT3)
-    return out * (np.asarray(j, dtype=float) * _INV_4PI)[..., None]
+    b: FloatArray = out * (np.asarray(j, dtype=float) * _INV_4PI)[..., None]
+    return b
 
 
 def prism_field(
@@ -97,7 +98,8 @@ def tilt(angle_rad: float, azimuth_rad: float = 0.0) -> FloatArray:
     k = np.array(
         [[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]]
     )
-    return np.eye(3) + np.sin(angle_rad) * k + (1.0 - np.cos(angle_rad)) * (k @ k)
+    rot: FloatArray = np.eye(3) + np.sin(angle_rad) * k + (1.0 - np.cos(angle_rad)) * (k @ k)
+    return rot
 
 
 def rectangle_solid_angle(p: ArrayLike, half_u: float, half_v: float) -> FloatArray:
@@ -112,4 +114,5 @@ def rectangle_solid_angle(p: ArrayLike, half_u: float, half_v: float) -> FloatAr
     r = np.sqrt(u * u + v * v + w * w)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.arctan(u * v / (w * r))
-    return (t * (_CORNER.reshape(2, 1) * _CORNER.reshape(1, 2))).sum(axis=(-2, -1))
+    omega: FloatArray = (t * (_CORNER.reshape(2, 1) * _CORNER.reshape(1, 2))).sum(axis=(-2, -1))
+    return omega

@@ -26,17 +26,20 @@ def approach_angle(dB: ArrayLike) -> float:
 
 def k_si(k_ut_cm: float, n: float) -> float:
     """Convert k of |ΔB| = k·D^-n from µT·cm^n to T·m^n."""
-    return k_ut_cm * UT * CM**n
+    k: float = k_ut_cm * UT * CM**n  # float ** float is typed Any (it may be complex)
+    return k
 
 
 def k_ut_cm(k_si_value: float, n: float) -> float:
     """Convert k of |ΔB| = k·D^-n from T·m^n to µT·cm^n."""
-    return k_si_value / (UT * CM**n)
+    k: float = k_si_value / (UT * CM**n)
+    return k
 
 
 def magnitude_from_distance(distance_m: float, k: float, n: float) -> float:
     """|ΔB| (T) at `distance_m` by the law |ΔB| = k·D^-n, k in T·m^n."""
-    return k * distance_m ** (-n)
+    mag: float = k * distance_m ** (-n)
+    return mag
 
 
 def distance_from_magnitude(mag_T: float, k: float, n: float) -> float:
@@ -47,7 +50,8 @@ def distance_from_magnitude(mag_T: float, k: float, n: float) -> float:
     """
     if mag_T <= 0.0:
         return math.inf
-    return (k / mag_T) ** (1.0 / n)
+    d: float = (k / mag_T) ** (1.0 / n)
+    return d
 
 
 def locate(dB: ArrayLike, k: float, n: float) -> tuple[float, float]:

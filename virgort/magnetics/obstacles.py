@@ -46,7 +46,8 @@ def _field_of_prisms(
     d = point - centers  # (m, 3)
     local = np.matmul(d[:, None, :], rotations)[:, 0, :]  # rows: Rᵀ d
     b_local = prism_field_local(local, half, pol)
-    return np.matmul(rotations, b_local[:, :, None])[:, :, 0].sum(axis=0)
+    b: FloatArray = np.matmul(rotations, b_local[:, :, None])[:, :, 0].sum(axis=0)
+    return b
 
 
 def wall_images(
@@ -162,7 +163,8 @@ def box_scale(
     e = BOX_EXPONENT if exponent is None else exponent
     h = 0.5 * BOX_REF_SIZE_M
     ref = 4.0 * math.atan(h * h / (distance_m * math.sqrt(2.0 * h * h + distance_m**2)))
-    return min(1.0, g * (distance_m / 0.01) ** e * omega_sr / ref)
+    scale: float = min(1.0, g * (distance_m / 0.01) ** e * omega_sr / ref)
+    return scale
 
 
 def source_field(

@@ -255,7 +255,8 @@ def raw_frame(msg: Message, seq: int) -> bytes:
 
 def encode_frame(msg: Message, seq: int) -> bytes:
     """The bytes on the wire: COBS(header + payload + CRC) followed by 0x00."""
-    return cobs.encode(raw_frame(msg, seq)) + b"\x00"
+    wire: bytes = cobs.encode(raw_frame(msg, seq)) + b"\x00"  # cobs has no type hints
+    return wire
 
 
 def parse_raw(raw: bytes) -> Frame:

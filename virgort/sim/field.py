@@ -98,7 +98,8 @@ class LawFieldModel:
         return np.array([mag * dx / d, mag * dy / d, 0.0])
 
     def self_residual(self) -> FloatArray:
-        return _dipole_field(self._sensor[None, :], self._pos, self._mom)[0]
+        b: FloatArray = _dipole_field(self._sensor[None, :], self._pos, self._mom)[0]
+        return b
 
     def box(self, rel_xy: tuple[float, float], size_m: float, rel_yaw: float) -> FloatArray:
         qx, qy, _ = nearest_point(Box(rel_xy[0], rel_xy[1], size_m, rel_yaw), 0.0, 0.0)
@@ -111,7 +112,8 @@ class LawFieldModel:
         c, s = math.cos(rel_yaw), math.sin(rel_yaw)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         pos = self._pos @ rot.T + np.array([rel_xy[0], rel_xy[1], 0.0])
-        return _dipole_field(self._sensor[None, :], pos, self._mom @ rot.T)[0]
+        b: FloatArray = _dipole_field(self._sensor[None, :], pos, self._mom @ rot.T)[0]
+        return b
 
 
 class MagneticsFieldModel:
