@@ -44,6 +44,8 @@ CASES = [
     ("virgort sim --duration nan", "--duration"),
     ("virgort sim --duration inf", "--duration"),
     ("virgort sim --duration abc", "--duration"),
+    ("virgort router --listen garbage --no-multicast-scouting", "listen"),
+    ("virgort sim --listen garbage --no-multicast-scouting", "listen"),
     (["virgort", "sim", "--duration", b"\xff"], "--duration"),
     ("virgort run --robot a/b", "robot_id"),
     # -- virgort bridge
@@ -175,6 +177,7 @@ def test_bad_input_is_refused_in_one_line(row, names, files) -> None:
     err = raw_err.decode("utf-8", "replace")
     out = raw_out.decode("utf-8", "replace")
     assert "Traceback" not in err, err[-2000:]
+    assert ".rs:" not in err, err[-2000:]  # Zenoh's Rust source paths are not for users
     assert proc.returncode == 2, (proc.returncode, err[-1000:])
     lines = err.strip().splitlines()
     assert len(lines) == 1, f"expected one error line, got:\n{err[-2000:]}"

@@ -596,7 +596,7 @@ async def _router_main(zc: Any) -> int:
     try:
         session = open_session(zc)
     except VirgortError as exc:
-        sys.stderr.write(f"virgort router: {exc}\n")
+        sys.stderr.write(f"virgort router: error: {exc}\n")
         return EXIT_USAGE
     try:
         where = ", ".join(zc.listen) if zc.listen else "(from config file)"

@@ -64,7 +64,17 @@ def _insert(conf: zenoh.Config, key: str, value: Any) -> None:
     try:
         conf.insert_json5(key, json.dumps(value))
     except Exception as exc:  # zenoh raises its own ZError (and ValueError on bad JSON)
-        raise TransportError(f"zenoh config {key}={value!r} refused: {exc}") from exc
+        raise TransportError(f"zenoh config {key}={value!r} refused: {_zenoh_words(exc)}"
+                             ) from exc
+
+
+def _zenoh_words(exc: BaseException) -> str:
+    """The human part of a Zenoh error: its inner message, no Rust source paths."""
+    text = str(exc)
+    inner = re.search(r'msg: "(.*?)"', text)
+    if inner:
+        text = inner.group(1)
+    return _RUST_WHERE.sub("", text).strip().rstrip(".")
 
 
 def build_zenoh_config(
