@@ -260,12 +260,71 @@ def test_detection_reports_distance_when_flagged():
     assert 0.03 < out.distance < 0.10
 
 
-def test_obstacle_behind_does_not_flag():
-    """An obstacle approached at 120° (outside the ±60° sector) raises no flag."""
-    rng = np.random.default_rng(4)
-    d, _, _ = approach(default_detector(), World.random(rng), rng, bearing=math.radians(120),
-                       speed=0.03 / abs(math.cos(math.radians(120))), noise_ut=3.0)
-    assert d is None
+def rear_ramp(bearing: float, v: float | None, seed: int = 4, noise_ut: float = 3.0):
+    """Warm up 2 s at 15 cm, then close in on a wall whose normal is at `bearing` (body
+    frame) at 3 cm/s down to 3.5 cm, feeding the robot's forward speed `v`. Returns
+    (nearest distance fed, first flagged verdict or None)."""
+    rng = np.random.default_rng(seed)
+    world = World.random(rng)
+    det = default_detector()
+    dist = np.concatenate([np.full(160, 0.15),
+                           np.maximum(0.15 - 0.03 * np.arange(int(5 * HZ)) / HZ, 0.035)])
+    yaw = np.full(len(dist), rng.uniform(-math.pi, math.pi))
+    stream = samples(world.field(yaw, wall_field(dist, bearing)), yaw, noise_ut, rng)
+    for smp in stream:
+        out = det.update(smp, v)
+        if out.flagged:
+            return float(dist.min()), out
+    return float(dist.min()), None
+
+
+@pytest.mark.parametrize("bearing_deg", [100.0, 120.0, 150.0, 180.0, -150.0])
+@pytest.mark.parametrize("v", [None, 0.0, -0.03])
+def test_obstacle_behind_does_not_flag(bearing_deg, v):
+    """Steel closing in from behind or abeam (outside the ±90° frontal sector) down to
+    3.5 cm raises no flag: a robot that stands (v = 0 or unknown) or backs up (v < 0)
+    cannot tell it from steel, and the mirror would turn it toward the steel."""
+    nearest, out = rear_ramp(math.radians(bearing_deg), v)
+    assert nearest <= 0.04  # the approach really happens
+    assert out is None, (out.alpha if out else None)
+
+
+@pytest.mark.parametrize("bearing_deg", [150.0, 180.0, -150.0])
+def test_growing_rear_field_while_driving_is_a_robot_ahead(bearing_deg):
+    """The same field growing while the robot drives forward cannot be static steel
+    (steel beyond 90° recedes from a robot driving forward): it is read as another
+    robot ahead, flagged with α mirrored into the front."""
+    _, out = rear_ramp(math.radians(bearing_deg), 0.03)
+    assert out is not None
+    mirrored = math.degrees(math.remainder(math.radians(bearing_deg) + math.pi, math.tau))
+    assert abs(math.degrees(out.alpha) - mirrored) < 10.0
+
+
+def test_no_mirror_toward_a_side_where_steel_was_just_seen():
+    """Steel seen on the left front (≥ release level) and then a growing field from the
+    left rear while driving: the mirror would put a robot on the right and turn the
+    robot left, toward the steel; it is not mirrored, so nothing flags."""
+    rng = np.random.default_rng(8)
+    world = World.random(rng)
+    det = default_detector()
+    # 2 s clear, 1 s of steel at +60° and 6.5 cm (≈ 19 µT: above release, under the
+    # threshold), 1 s clear, then a field from +150° growing to 4 cm.
+    d_side = np.concatenate([np.full(160, 1.0), np.full(80, 0.065), np.full(400, 1.0)])
+    d_rear = np.concatenate([np.full(320, 1.0),
+                             np.maximum(0.12 - 0.03 * np.arange(320) / HZ, 0.04)])
+    yaw = np.full(len(d_side), 0.3)
+    extra = wall_field(d_side, math.radians(60)) + wall_field(d_rear, math.radians(150))
+    flags = [det.update(smp, 0.03).flagged
+             for smp in samples(world.field(yaw, extra), yaw, 3.0, rng)]
+    assert d_rear.min() <= 0.04
+    assert not any(flags)
+    # Control: without the steel on the left, the same rear field is mirrored and flags.
+    det2 = default_detector()
+    extra2 = wall_field(d_rear, math.radians(150))
+    rng2 = np.random.default_rng(8)
+    World.random(rng2)
+    assert any(det2.update(smp, 0.03).flagged
+               for smp in samples(world.field(yaw, extra2), yaw, 3.0, rng2))
 
 
 def segment_field(pos: np.ndarray, yaw: np.ndarray, a: np.ndarray, b: np.ndarray):
@@ -610,7 +669,9 @@ def test_another_robot_ahead_is_flagged_at_its_bearing() -> None:
             r = 0.40 - k * 0.0005
             rel = (r * math.cos(math.radians(20 * side)), r * math.sin(math.radians(20 * side)))
             b = np.asarray(field.robot(rel, math.pi)) if k > 150 else np.zeros(3)
-            d = det.update(MagSample(k / 80, k, 30e-6 + b[0], b[1], -40e-6 + b[2], 0.0))
+            # Our robot drives toward it (4 cm/s): the evidence for "a robot, not steel".
+            d = det.update(MagSample(k / 80, k, 30e-6 + b[0], b[1], -40e-6 + b[2], 0.0),
+                           0.04)
             if d.flagged:
                 flagged = (r, d.alpha)
                 break

@@ -16,6 +16,18 @@ from virgort.messages import Detection, MagSample
 
 UT = 1e-6  # tesla per microtesla
 
+# Telling another robot ahead from steel behind (docs/detector.md, "Steel behind or a
+# robot ahead"). A reading from the rear sector is mirrored into a robot ahead only on
+# evidence that static steel cannot give: the robot drives forward faster than
+# ROBOT_MIN_FORWARD_MPS and |ΔB| grew by ROBOT_GROWTH over the last ROBOT_GROWTH_SAMPLES
+# (steel at a bearing beyond 90° recedes from a robot driving forward), and no steel was
+# seen on that side (unmirrored, ≥ release level) in the last STEEL_MEMORY_SAMPLES: the
+# mirror turns the robot toward the reading's side, so never toward known steel.
+ROBOT_MIN_FORWARD_MPS = 0.005
+ROBOT_GROWTH = 1.1
+ROBOT_GROWTH_SAMPLES = 40
+STEEL_MEMORY_SAMPLES = 400
+
 
 # ---------------------------------------------------------------------------
 # Pure laws
@@ -58,9 +70,11 @@ class DetectorStats:
     samples: int  # samples evaluated
     rejected: int  # non-finite samples ignored
     flags: int  # flags raised
-    forced_admits: int  # samples admitted only because the hold lasted too long
+    forced_admits: int  # kept for compatibility: always 0 (a long hold now re-warms)
     rebases: int  # references dropped because a flag lasted too long
     yaw_spread: float  # yaw spread behind the Earth-field split, samples
+    rewarms: int = 0  # references dropped because nothing was admitted for too long
+    rear_steel: int = 0  # rear-sector readings above threshold taken as steel behind
 
 
 class Detector:
@@ -117,6 +131,11 @@ class Detector:
         self._flags = 0
         self._forced = 0
         self._rebases = 0
+        self._rewarms = 0
+        self._rear_steel = 0
+        # Sample count when steel (an unmirrored reading ≥ release) was last seen on the
+        # left (index 0) and on the right (index 1).
+        self._steel_at = [-(10**9), -(10**9)]
 
     def retune(self, cfg: DetectorConfig) -> None:
         """Take a new config and re-warm, keeping what turns taught about the Earth
@@ -129,14 +148,15 @@ class Detector:
             self._update_split()
 
     def _clear_reference(self) -> None:
-        # Window entries are (m, u, bz): horizontal field as complex, e^{-iψ}, vertical.
-        self._window: deque[tuple[complex, complex, float]] = deque()
+        # Window entries are (m, u, bz, k): horizontal field as complex, e^{-iψ},
+        # vertical, and the sample count when it arrived (the reference's age).
+        self._window: deque[tuple[complex, complex, float, int]] = deque()
         self._win_m = 0j
         self._win_u = 0j
         self._win_z = 0.0
         self._since_resum = 0
-        # Lag entries are (m, u, bz, admissible, clean).
-        self._lag: deque[tuple[complex, complex, float, bool, bool]] = deque()
+        # Lag entries are (m, u, bz, admissible, clean, k).
+        self._lag: deque[tuple[complex, complex, float, bool, bool, int]] = deque()
         # Short histories of the calibrated value, summed afresh each time (a few
         # values; running sums would keep the rounding of one absurd reading).
         self._smooth: deque[complex] = deque()
@@ -145,7 +165,10 @@ class Detector:
         self._flagged = False
         self._run = 0
         self._flag_len = 0
-        self._held = 0
+        # |mean calibrated vector| over the alpha window, for the growth evidence.
+        self._mag_hist: deque[float] = deque()
+        # How the raised flag was read: True = another robot (α mirrored).
+        self._flag_robot = False
         # alpha, magnitude, distance of the last verdict
         self._last: tuple[float, float, float | None] = (0.0, 0.0, None)
 
@@ -167,13 +190,16 @@ class Detector:
     def stats(self) -> DetectorStats:
         spread = self._sw - abs(self._su) ** 2 / self._sw if self._sw > 0 else 0.0
         return DetectorStats(
-            self._samples, self._rejected, self._flags, self._forced, self._rebases, spread
+            self._samples, self._rejected, self._flags, self._forced, self._rebases, spread,
+            self._rewarms, self._rear_steel,
         )
 
     # -- the update -------------------------------------------------------------
 
-    def update(self, s: MagSample) -> Detection:
-        """Evaluate one sample and return the verdict for it.
+    def update(self, s: MagSample, v: float | None = None) -> Detection:
+        """Evaluate one sample and return the verdict for it. `v` is the robot's forward
+        speed (m/s, from its pose) when known: a reading from the rear sector is taken
+        for another robot ahead only while the robot drives forward (docs/detector.md).
 
         A sample with a non-finite yaw, or a field component that is not finite or
         beyond `max_field_ut`, is ignored (counted in `stats.rejected`); the verdict
@@ -225,35 +251,37 @@ class Detector:
         if len(al) > self._alpha_n:
             al.popleft()
         al_h = sum(al, 0j)
-        alpha = math.atan2(al_h.imag, al_h.real)
-        if abs(alpha) > self._robot_rear:
-            # Steel bends the assembly's own field toward itself, but another robot's
-            # opposing magnets push field out of their mid-plane, away from it: a
-            # distortion from straight behind is another VIRGO ahead (a robot that
-            # drives forward does not close in on steel from behind).
-            alpha -= math.copysign(math.pi, alpha)
+        raw = math.atan2(al_h.imag, al_h.real)
+        alpha = self._interpret(raw, abs(al_h) / len(al), mag, v)
 
         warm = n >= self._window_n
         if warm:
+            was = self._flagged
             self._decide(mag, alpha, margin)
+            if self._flagged and not was:
+                self._flag_robot = alpha != raw
+            if (not self._flagged and abs(raw) > self._robot_rear
+                    and mag >= self._threshold + margin):
+                self._rear_steel += 1
         flagged = self._flagged
 
         # Where this sample goes: held out while flagged or still well above noise
         # (so the tail of an obstacle is never averaged into the reference, which
         # would make a phantom pointing the other way once the obstacle is gone).
-        admissible = not flagged and mag < self._admit
-        if not warm:
-            admissible = True
-        elif not admissible and not flagged:
-            self._held += 1
-            if self._held > self._hold_max:
-                admissible = True
-                self._forced += 1
-        else:
-            self._held = 0
+        admissible = not warm or (not flagged and mag < self._admit)
+        win = self._window
+        if (len(win) >= self._window_n and not flagged
+                and self._samples - win[len(win) // 2][3] > self._hold_max):
+            # Half the reference is older than the bound, flags or not: a phantom that
+            # keeps crossing the threshold (each flag used to restart the count) or
+            # a lasting change of the background, with a rare sample slipping in.
+            # Start afresh from here (the Earth split is kept).
+            self._rewarm()
+            self._last = (alpha, mag, None)
+            return Detection(s.t, s.seq, False, alpha, mag, None)
         clean = not flagged and mag < self._threshold + margin
         lag = self._lag
-        lag.append((m, u, bz, admissible, clean))
+        lag.append((m, u, bz, admissible, clean, self._samples))
         if not warm:
             while lag:
                 self._admit_entry(*lag.popleft())
@@ -265,6 +293,40 @@ class Detector:
             dist = inverse.distance_from_magnitude(mag, self._k_si, self.cfg.fit_n)
         self._last = (alpha, mag, dist)
         return Detection(s.t, s.seq, flagged, alpha, mag, dist)
+
+    def _rewarm(self) -> None:
+        """Drop the reference (not the Earth split) and warm up again from here."""
+        self._rewarms += 1
+        self._clear_reference()
+
+    def _interpret(self, raw: float, mean_mag: float, mag: float, v: float | None) -> float:
+        """The bearing to report for the raw direction `raw` of the calibrated field:
+        `raw` itself (steel bends the field toward itself), or mirrored by 180° when the
+        evidence says it is another robot ahead (its magnets push field away from it)."""
+        hist = self._mag_hist
+        hist.append(mean_mag)
+        if len(hist) > ROBOT_GROWTH_SAMPLES + 1:
+            hist.popleft()
+        k = self._samples
+        side = 0 if raw >= 0.0 else 1
+        rear = abs(raw) > self._robot_rear
+        if self._flagged:
+            # Decided when the flag rose: a robot stays a robot while the turn moves
+            # it round to the side, steel stays steel.
+            if self._flag_robot:
+                return raw - math.copysign(math.pi, raw)
+            if mag >= self._release:
+                self._steel_at[side] = k
+            return raw
+        if not rear:
+            if mag >= self._release:
+                self._steel_at[side] = k
+            return raw
+        forward = v is not None and v > ROBOT_MIN_FORWARD_MPS
+        grows = len(hist) > ROBOT_GROWTH_SAMPLES and hist[-1] >= ROBOT_GROWTH * hist[0]
+        if forward and grows and k - self._steel_at[side] > STEEL_MEMORY_SAMPLES:
+            return raw - math.copysign(math.pi, raw)
+        return raw
 
     def _decide(self, mag: float, alpha: float, margin: float) -> None:
         """Hysteresis, minimum run and frontal gating on the smoothed magnitude;
@@ -288,6 +350,7 @@ class Detector:
                 self._flagged = True
                 self._flags += 1
                 self._flag_len = 0
+
                 # The lagged samples saw the obstacle's onset: never let them in.
                 self._lag.clear()
         else:
@@ -302,7 +365,7 @@ class Detector:
         )
 
     def _admit_entry(
-        self, m: complex, u: complex, bz: float, admissible: bool, clean: bool
+        self, m: complex, u: complex, bz: float, admissible: bool, clean: bool, k: int
     ) -> None:
         if clean and self._compensate:
             f = self._forget
@@ -314,12 +377,12 @@ class Detector:
         if not admissible:
             return
         win = self._window
-        win.append((m, u, bz))
+        win.append((m, u, bz, k))
         self._win_m += m
         self._win_u += u
         self._win_z += bz
         if len(win) > self._window_n:
-            om, ou, oz = win.popleft()
+            om, ou, oz, _ = win.popleft()
             self._win_m -= om
             self._win_u -= ou
             self._win_z -= oz

@@ -68,6 +68,11 @@ class MissionCommand:
     points: tuple[tuple[float, float], ...] = ()
 
 
+# Re-arm the protocol under a sustained flag when the slow mean of |ΔB| has grown by this
+# factor since the drive under the flag began: under eq. 6 (n = 3) about 4 mm closer
+# at 5 cm (docs/control.md, "A flag that stays up").
+_REARM_GROWTH = 1.3
+
 # Modes in which the stop-turn-go protocol is under way.
 _BUSY = frozenset({av.Mode.BRAKING, av.Mode.STOPPING, av.Mode.STOPPED, av.Mode.TURNING})
 _PROTOCOL = _BUSY | {av.Mode.DETOUR}
@@ -357,6 +362,10 @@ class Runtime:
         stats = self.stats["sensing"]
         last_seq = 0
         last_t: float | None = None
+        # Re-arming under a flag that stays up (no rising edge): a slow mean of |ΔB|
+        # while the robot drives, and its lowest value since the drive began.
+        slow: float | None = None
+        low: float | None = None
         while True:
             item = await self.ports.mag.wait_newer(last_seq)
             w0 = time.perf_counter()
@@ -365,19 +374,37 @@ class Runtime:
                 stats.record(max(0.0, (now - last_t) - stats.period), 0.0)
             last_t = now
             last_seq = item.seq
-            det = self.detector.update(item.value)
+            pose_item = self.ports.pose.peek()
+            v = None if pose_item is None else pose_item.value.v
+            det = self.detector.update(item.value, v)
             self.detection.send(det)
             rising = det.flagged and not self._flagged
             self._flagged = det.flagged
+            mode = self.avoid.peek().value.mode  # type: ignore[union-attr]
             if rising:
                 self._record_detection(now, det)
                 # An obstacle seen while the protocol is already busy with one (braking,
                 # stopping, turning) is the same one; any other stays pending until the
                 # protocol can take it (e.g. after an e-stop is reset, or a goto arrives).
-                self._pending = self.avoid.peek().value.mode not in _BUSY  # type: ignore[union-attr]
+                self._pending = mode not in _BUSY
             if not det.flagged:
                 self._pending = False
-            elif self._pending:
+            # A flag that stays up has no rising edge: if, while the robot drives on
+            # under it (TRACKING, DETOUR), |ΔB| keeps growing, i.e. the eq. 6 distance
+            # keeps shrinking, the robot is closing on what it flags: take it again.
+            driving = (det.flagged and not self._pending and v is not None
+                       and v > self.p.stopped_speed
+                       and mode in (av.Mode.TRACKING, av.Mode.DETOUR))
+            if driving:
+                slow = det.magnitude if slow is None else slow + (det.magnitude - slow) / 16
+                low = slow if low is None else min(low, slow)
+                if (slow >= _REARM_GROWTH * low
+                        and abs(det.alpha) <= math.radians(self.cfg.detector.frontal_sector_deg)):
+                    self._pending = True
+                    self._record_detection(now, det)
+            else:
+                slow = low = None
+            if det.flagged and self._pending:
                 self._on_obstacle(now, det)
             stats.record_exec(time.perf_counter() - w0)
 
