@@ -170,7 +170,7 @@ FAMILIES: dict[str, Callable[[np.random.Generator], Geometry]] = {
 
 def make_case(family: str, noise: float, speed: float, index: int) -> Scenario:
     """The `index`-th scenario of a cell, the same on every machine."""
-    key = [list(FAMILIES).index(family), int(noise * 10), int(round(speed * 1000)), index]
+    key = [list(FAMILIES).index(family), int(noise * 10), round(speed * 1000), index]
     rng = np.random.default_rng(key)
     start, pts, obs = FAMILIES[family](rng)
     seed = int(rng.integers(0, 2**31 - 1))
