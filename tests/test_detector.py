@@ -308,10 +308,11 @@ def test_no_mirror_toward_a_side_where_steel_was_just_seen():
     world = World.random(rng)
     det = default_detector()
     # 2 s clear, 1 s of steel at +60° and 6.5 cm (≈ 19 µT: above release, under the
-    # threshold), 1 s clear, then a field from +150° growing to 4 cm.
+    # threshold), then at once a field from +150° growing from 9 cm to 4 cm (it crosses
+    # the threshold within the 3 s memory).
     d_side = np.concatenate([np.full(160, 1.0), np.full(80, 0.065), np.full(400, 1.0)])
-    d_rear = np.concatenate([np.full(320, 1.0),
-                             np.maximum(0.12 - 0.03 * np.arange(320) / HZ, 0.04)])
+    d_rear = np.concatenate([np.full(240, 1.0),
+                             np.maximum(0.09 - 0.03 * np.arange(400) / HZ, 0.04)])
     yaw = np.full(len(d_side), 0.3)
     extra = wall_field(d_side, math.radians(60)) + wall_field(d_rear, math.radians(150))
     flags = [det.update(smp, 0.03).flagged

@@ -26,7 +26,7 @@ UT = 1e-6  # tesla per microtesla
 ROBOT_MIN_FORWARD_MPS = 0.005
 ROBOT_GROWTH = 1.1
 ROBOT_GROWTH_SAMPLES = 40
-STEEL_MEMORY_SAMPLES = 400
+STEEL_MEMORY_SAMPLES = 240
 
 
 # ---------------------------------------------------------------------------
