@@ -252,6 +252,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.runs < 1 or args.workers < 1:
         print("bench.robustness: --runs and --workers must be ≥ 1", file=sys.stderr)
         return 2
+    # Import the whole runtime before the pool forks: every worker then runs the code
+    # as it was at the start, even if the tree changes during a long run.
+    import virgort.cli.harness  # noqa: F401
+
     fams = args.family or list(FAMILIES)
     todo = specs(fams, args.runs, args.start)
     rows: list[dict[str, Any]] = []
