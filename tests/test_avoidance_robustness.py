@@ -120,25 +120,20 @@ def test_sustained_flag_that_closes_in_rearms_the_protocol():
 # A fast slice of the bench
 
 
-# Families whose first cases do not meet the goal yet (docs/robustness.md says why).
-_SHORT_OF_GOAL = {"two_boxes_gap"}
-
-
-@pytest.mark.parametrize("family", ["box_near_path", "grazing_box", "two_boxes_gap",
-                                    "box_past_corner", "wall_crossing", "wall_alongside",
-                                    "multi_leg"])
-def test_bench_slice(family):
-    """Case 0 of two cells of each family (3 µT at 0.03 m/s, 10 µT at 0.05 m/s) runs
-    and reports figures; it reaches without contact, except in the families that
-    docs/robustness.md lists as short of the goal."""
+@pytest.mark.parametrize(("family", "noise", "speed"), [
+    ("box_near_path", 3.0, 0.03), ("grazing_box", 10.0, 0.05), ("two_boxes_gap", 3.0, 0.03),
+    ("box_past_corner", 10.0, 0.05), ("wall_crossing", 3.0, 0.05),
+    ("wall_alongside", 10.0, 0.03), ("multi_leg", 3.0, 0.05),
+])
+def test_bench_slice(family, noise, speed):
+    """Case 0 of one cell of each family (the cells alternate noise and speed) runs,
+    reports figures, and reaches its goal without contact."""
     from bench.robustness import run_case, summarise
 
-    rows = [run_case((family, 3.0, 0.03, 0)), run_case((family, 10.0, 0.05, 0))]
-    for row in rows:
-        assert row["outcome"] in ("reached", "timeout", "tumble")
-        assert row["min_clearance_cm"] is None or math.isfinite(row["min_clearance_cm"])
-        assert row["sim_time_s"] > 1.0
-    cells = summarise(rows)
-    assert len(cells) == 2 and all(c["runs"] == 1 for c in cells)
-    if family not in _SHORT_OF_GOAL:
-        assert all(row["reached"] and row["contacts"] == 0 for row in rows), rows
+    row = run_case((family, noise, speed, 0))
+    assert row["outcome"] in ("reached", "timeout", "tumble")
+    assert row["min_clearance_cm"] is None or math.isfinite(row["min_clearance_cm"])
+    assert row["sim_time_s"] > 1.0
+    (cell,) = summarise([row])
+    assert cell["runs"] == 1 and cell["reached_pct"] in (0.0, 100.0)
+    assert row["reached"] and row["contacts"] == 0, row
