@@ -117,6 +117,23 @@ def test_sustained_flag_that_closes_in_rearms_the_protocol():
 
 
 # ---------------------------------------------------------------------------
+# Found by the bench: a braked stop that doubled its deceleration
+
+
+def test_braked_stop_in_detour_does_not_tumble():
+    """At 5 cm/s (above the stability speed) a second box is detected during the detour
+    at the same instant as a drivetrain tick. The stop went out at once as a second
+    drivetrain step in that instant: twice the braking deceleration within one physics
+    step (0.6 m/s² against the 0.5 m/s² tumble limit), and the ball tumbled at 8.9 s.
+    Now the ramp waits for the next tick when the drivetrain has already stepped."""
+    r = _run((0.0, 0.0, 0.0), [(0.9, 0.0)],
+             [_box(0.3529, 0.1107, 0.0707, 62.7), _box(0.3583, -0.0328, 0.0707, 23.0)],
+             speed=0.05, noise=3.0, seed=485297596)
+    assert not r.tumbled
+    assert r.reached_target
+
+
+# ---------------------------------------------------------------------------
 # A fast slice of the bench
 
 

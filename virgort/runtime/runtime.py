@@ -432,7 +432,15 @@ class Runtime:
             return
         self._pending = False
         self.avoid.send(new)
-        self._preempt(out)  # the stop goes out now, not at the controller's next tick
+        if out.max_decel < self.p.max_decel and self._last_drive_t == now:
+            # A braking ramp, and the drivetrain has already taken its step at this
+            # instant: a second step now would double the deceleration within one
+            # physics step (0.3 m/s² each in the sim, tumble at 0.5). Hold the ramp
+            # for the next tick instead (≤ one drivetrain period later).
+            self._hold_until_seq = self.wheels.statistics().sent
+            self._held = out
+        else:
+            self._preempt(out)  # the stop goes out now, not at the controller's next tick
         if ev is not None:
             self._record_transition(ev)
             record = {
