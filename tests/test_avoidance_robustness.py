@@ -59,8 +59,8 @@ def test_box_past_a_corner_is_not_mirrored_into_a_phantom_ahead():
 
 def test_two_boxes_with_a_gap_no_turn_toward_steel():
     """Two boxes either side of the path, 10 cm apart. Before the fix the robot, passing
-    between them, read the box falling behind as a robot ahead, turned toward it and hit
-    the boxes 7 times; now it passes."""
+    between them, read a box falling behind as a robot ahead, turned toward it and hit
+    a box (1 contact on 00ec10b; 7 with only this fix reverted); now it passes."""
     r = _run((0.0, 0.0, 0.0), [(0.9, 0.0)],
              [_box(0.40, 0.081, 0.065, 72.4), _box(0.459, -0.0805, 0.065, 71.1)],
              speed=0.03, noise=3.0, seed=598289795)
