@@ -76,10 +76,10 @@ class RaisingDetector:
     def __init__(self, inner, clock: LoopClock):
         self._inner, self._clock = inner, clock
 
-    def update(self, sample: MagSample):
+    def update(self, sample: MagSample, v: float | None = None):
         if self._clock.now() >= FAIL_AT:
             raise Broken("detector failed")
-        return self._inner.update(sample)
+        return self._inner.update(sample, v)
 
     def __getattr__(self, name: str):
         return getattr(self._inner, name)
