@@ -297,3 +297,36 @@ def test_estop_commands_zero_at_once_below_the_stability_speed(cruise: float,
     assert first.reason == "estop"
     assert (first.left == 0.0 and first.right == 0.0) is zero_at_once, first
     assert robot.tumble is None
+
+
+@pytest.mark.parametrize("at", [4.0, 4.005, 4.01])
+def test_a_stop_in_the_same_instant_as_a_drivetrain_tick_keeps_the_braking_rate(
+        at: float) -> None:
+    """An e-stop from 6 cm/s issued at the very instant the drivetrain has just stepped
+    (and half a period later): above the stability speed the commanded speed never falls
+    faster than the braking deceleration. (A second slew step in the same instant used to
+    take a whole period.)"""
+    cfg = with_overrides(load_config(), {"controller": {"cruise_speed_mps": 0.06}})
+
+    async def main():
+        clock, world, plant, rt = _rig(cfg)
+        rt.goto(2.0, 0.0)
+        task = asyncio.create_task(rt.run())
+        await clock.sleep_until(at)
+        await asyncio.sleep(0)  # let the tasks due now run first
+        n = len(plant.commands)
+        rt.estop()
+        await clock.sleep(1.0)
+        rt.shutdown()
+        await task
+        return plant.commands[n - 1:], rt.p, world.robots["r1"]
+
+    cmds, p, robot = run_virtual(main())
+    assert cmds[1].reason == "estop" and 0.5 * (cmds[0].left + cmds[0].right) > 0.055
+    for a, b in zip(cmds, cmds[1:], strict=False):
+        v_a = 0.5 * (a.left + a.right)
+        if v_a <= p.stability_speed:
+            break  # below it the final zero may be abrupt (no tumble there)
+        drop = v_a - 0.5 * (b.left + b.right)
+        assert drop <= p.brake_decel * (b.t - a.t) + 1e-12, (a, b)
+    assert robot.tumble is None

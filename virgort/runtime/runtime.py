@@ -662,12 +662,16 @@ class Runtime:
         return av.protective_decel(speed, self.p)
 
     def _drive(self, now: float, target: av.WheelTarget, *, force: bool = False) -> None:
-        dt = 0.0 if self._last_drive_t is None else max(0.0, now - self._last_drive_t)
+        first = self._last_drive_t is None
+        dt = 0.0 if first else max(0.0, now - self._last_drive_t)  # type: ignore[operator]
         self._last_drive_t = now
         up = self.cfg.drivetrain.accel_mps2
         down = target.max_decel
-        if dt == 0.0:
-            dt = 1.0 / self.cfg.rates.drivetrain_hz
+        if first or math.isinf(down):
+            # The first command gets one period of slew; an instant stop needs any dt.
+            dt = max(dt, 1.0 / self.cfg.rates.drivetrain_hz)
+        # else a second command in the same instant gets no slew step: no time has passed
+        # (a full period here doubled a braking step and could tumble the ball).
         vmax = self.cfg.robot.max_wheel_speed_mps
         left = _bounded(slew(self._cmd_left, target.left, up, down, dt), vmax)
         right = _bounded(slew(self._cmd_right, target.right, up, down, dt), vmax)
