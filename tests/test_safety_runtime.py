@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import itertools
 import logging
 import math
 from dataclasses import dataclass, field
@@ -323,7 +324,7 @@ def test_a_stop_in_the_same_instant_as_a_drivetrain_tick_keeps_the_braking_rate(
 
     cmds, p, robot = run_virtual(main())
     assert cmds[1].reason == "estop" and 0.5 * (cmds[0].left + cmds[0].right) > 0.055
-    for a, b in zip(cmds, cmds[1:], strict=False):
+    for a, b in itertools.pairwise(cmds):
         v_a = 0.5 * (a.left + a.right)
         if v_a <= p.stability_speed:
             break  # below it the final zero may be abrupt (no tumble there)

@@ -667,11 +667,14 @@ class Runtime:
         self._last_drive_t = now
         up = self.cfg.drivetrain.accel_mps2
         down = target.max_decel
-        if first or math.isinf(down):
-            # The first command gets one period of slew; an instant stop needs any dt.
+        if first or down >= self.p.max_decel:
+            # The first command gets one period of slew, and so does a stop at the motors'
+            # own limit (or an instant one) even in the same instant as the last command:
+            # the motors cannot stop faster than they can, so asking early costs nothing.
             dt = max(dt, 1.0 / self.cfg.rates.drivetrain_hz)
-        # else a second command in the same instant gets no slew step: no time has passed
-        # (a full period here doubled a braking step and could tumble the ball).
+        # else a braking ramp (gentler than the motors, to keep the ball upright) gets no
+        # step in the same instant: no time has passed, and a full period here doubled
+        # the braking step and could tumble the ball.
         vmax = self.cfg.robot.max_wheel_speed_mps
         left = _bounded(slew(self._cmd_left, target.left, up, down, dt), vmax)
         right = _bounded(slew(self._cmd_right, target.right, up, down, dt), vmax)
