@@ -172,8 +172,9 @@ class DetectorConfig(Section):
     )
     hold_max_samples: int = Field(
         800, ge=1,
-        description="Unflagged samples held out of the reference in a row before it admits "
-        "them anyway (a lasting change of background), samples.",
+        description="Maximum age of the reference, flags or not: when half its window is "
+        "older than this, it is dropped and re-warms at the next unflagged sample (a lasting "
+        "change of background, or a field absorbed while passing steel), samples.",
     )
     max_flag_samples: int = Field(
         2400, ge=1,
