@@ -6,6 +6,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -83,8 +84,15 @@ def _floor() -> int:
 
 
 def test_ci_floor_is_kept_in_the_repository() -> None:
-    """.ci/min-tests holds the floor: a number somewhat below today's test count."""
-    assert 400 <= _floor() <= 600
+    """.ci/min-tests holds the floor: a number somewhat below today's test count (within
+    80 % of what pytest collects now, so a lost test file is noticed)."""
+    res = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q",
+                          "-p", "no:cacheprovider"], cwd=ROOT, capture_output=True,
+                         text=True, timeout=300)
+    m = re.search(r"(\d+) tests? collected", res.stdout)
+    assert m, res.stdout[-500:]
+    collected = int(m.group(1))
+    assert 0.8 * collected <= _floor() < collected, (_floor(), collected)
 
 
 @pytest.mark.parametrize(
