@@ -61,7 +61,9 @@ def test_py_typed_is_declared_as_package_data() -> None:
 @pytest.mark.slow
 def test_plain_mypy_from_the_root_is_clean() -> None:
     """`mypy` with the project's configuration (strict modules included) reports nothing."""
-    pytest.importorskip("mypy")
+    import mypy  # a [test] dependency: missing is a broken install, not a skip
+
+    assert mypy
     r = subprocess.run([sys.executable, "-m", "mypy"], cwd=ROOT, capture_output=True,
                        text=True, timeout=900)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-1000:]
