@@ -145,20 +145,22 @@ def test_goto_reply_names_mission_and_wait_idle_waits_for_it(robot):
 
 def test_status_right_after_goto_shows_the_new_mission(robot):
     """A13 through a Python client: no CLI start-up to hide a stale "reached"."""
-    from virgort.cli.net import _wait_idle
+    from virgort.cli.net import _call_retrying, _wait_idle
+
+    def call(verb, body=None):
+        # Asked again while nobody answers: a fresh session's routes are still forming.
+        return client.data_or_raise(_call_retrying(s, robot.robot, verb, body, None, 10.0))
 
     with robot.session() as s:
-        first = client.data_or_raise(client.call(s, robot.robot, "goto",
-                                                 {"x_m": 0.02, "y_m": 0.0}, timeout_s=10))
+        first = call("goto", {"x_m": 0.02, "y_m": 0.0})
         assert _wait_idle(s, robot.robot, 30.0, 5.0, False, first["mission"]) == 0
-        rep = client.data_or_raise(client.call(s, robot.robot, "goto",
-                                               {"x_m": 0.06, "y_m": 0.0}, timeout_s=10))
-        st = client.data_or_raise(client.call(s, robot.robot, "status", timeout_s=10))
+        rep = call("goto", {"x_m": 0.06, "y_m": 0.0})
+        st = call("status")
         assert st["mission"]["id"] == rep["mission"] == first["mission"] + 1
         assert st["mission"]["state"] == "active", st["mission"]
         # Plain wait-idle straight after the goto waits for the new mission.
         assert _wait_idle(s, robot.robot, 30.0, 5.0, False) == 0
-        st = client.data_or_raise(client.call(s, robot.robot, "status", timeout_s=10))
+        st = call("status")
         assert st["mission"]["id"] == rep["mission"] and st["mission"]["state"] == "reached"
 
 
