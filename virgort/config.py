@@ -286,6 +286,18 @@ class AvoidanceConfig(Section):
     detour_timeout_s: float = Field(
         15.0, gt=0, description="Give up the intermediate waypoint after this long, s."
     )
+    careful_s: float = Field(
+        5.0, ge=0, le=60.0,
+        description="After a detour, drive at 0.9 × the stability speed for this long, as "
+        "during the detour, so a stop near the steel just met is abrupt; 0: only during "
+        "the detour, s.",
+    )
+    memory_s: float = Field(
+        30.0, ge=0, le=600.0,
+        description="Remember where detections put steel for this long; a detour whose "
+        "eq. (5) P_I would not clear steel met before is chosen to clear it; 0: eq. (5) "
+        "alone, s.",
+    )
     zero_alpha_turn: Literal["ccw", "cw"] = Field(
         "ccw", description="Turn direction for an obstacle dead ahead (α = 0), ccw or cw."
     )

@@ -9,6 +9,7 @@ See docs/control.md for the transition table and the reading of eq. (5).
 from __future__ import annotations
 
 import enum
+import functools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -56,6 +57,13 @@ class AvoidParams:
     detour_dist: float = 0.12  # m, L1 in eq. (5)
     detour_timeout: float = 15.0  # s
     zero_alpha_turn: int = CCW
+    # After a detour the robot drives at `careful_ratio` × the stability speed for this
+    # long, as it does during the detour: near steel it just met, any stop is abrupt.
+    careful_s: float = 5.0  # s; 0: only during the detour
+    careful_ratio: float = 0.9
+    # Steel met in the last `memory_s` is remembered (where the detections put it) and
+    # the detour's P_I is chosen to clear it (`choose_detour`); 0: eq. (5) alone.
+    memory_s: float = 30.0  # s
 
     def __post_init__(self) -> None:
         for name in (
@@ -70,6 +78,9 @@ class AvoidParams:
         ):
             if not getattr(self, name) > 0.0:
                 raise ConfigError("must be > 0", source="avoidance", field=name)
+        for name in ("careful_s", "memory_s"):
+            if not getattr(self, name) >= 0.0:
+                raise ConfigError("must be ≥ 0", source="avoidance", field=name)
         if not self.settle >= 0.0:
             raise ConfigError("must be ≥ 0", source="avoidance", field="settle")
         if self.zero_alpha_turn not in (CCW, CW):
@@ -93,6 +104,8 @@ class AvoidParams:
             detour_dist=av.detour_m,
             detour_timeout=av.detour_timeout_s,
             zero_alpha_turn=CCW if av.zero_alpha_turn == "ccw" else CW,
+            careful_s=av.careful_s,
+            memory_s=av.memory_s,
         )
 
 
@@ -109,6 +122,9 @@ class AvoidState:
     speed_at_detection: float | None = None  # m/s
     braked: bool | None = None
     still_since: float | None = None  # start of the current stand-still, s
+    careful_until: float = -math.inf  # TRACKING below the stability speed until then, s
+    # Steel remembered: (t, x, y) of each detection's obstacle, newest last (`steel_at`).
+    steel: tuple[tuple[float, float, float], ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -174,6 +190,95 @@ def is_still(pose: Pose, params: AvoidParams) -> bool:
 
 
 # ---------------------------------------------------------------------------
+# Steel memory and the detour's choice
+
+# Where a detection puts the obstacle: a disc of OBSTACLE_R whose edge is DETECT_REACH
+# from the robot's centre along the bearing (the detector flags at D ≈ 4.3–6.7 cm,
+# docs/detector.md; a box or wall extends behind the face it shows).
+DETECT_REACH = 0.05  # m
+OBSTACLE_R = 0.03  # m
+# A path clears a remembered obstacle when it passes this far from the disc's centre:
+# the shell (3 cm), the disc and 1 cm.
+CLEARANCE = 0.07  # m
+# How far past P_I the way on toward the goal must be clear.
+ONWARD = 0.2  # m
+MAX_STEEL = 8
+
+
+def steel_at(pose: Pose, alpha: float) -> tuple[float, float]:
+    """The centre of the obstacle disc a detection at bearing α implies (world, m)."""
+    a = pose.yaw + alpha
+    r = DETECT_REACH + OBSTACLE_R
+    return pose.x + r * math.cos(a), pose.y + r * math.sin(a)
+
+
+def _seg_dist(ax: float, ay: float, bx: float, by: float, px: float, py: float) -> float:
+    dx, dy = bx - ax, by - ay
+    n2 = dx * dx + dy * dy
+    u = 0.0 if n2 == 0.0 else max(0.0, min(1.0, ((px - ax) * dx + (py - ay) * dy) / n2))
+    return math.hypot(ax + u * dx - px, ay + u * dy - py)
+
+
+def _clear_of(x: float, y: float, p_i: tuple[float, float], goal: tuple[float, float] | None,
+              current: tuple[float, float], earlier: tuple[tuple[float, float], ...]) -> bool:
+    """The leg to P_I clears every remembered obstacle, and the first ONWARD of the way
+    from P_I toward the goal clears the ones met before this detection."""
+    if _seg_dist(x, y, *p_i, *current) < CLEARANCE:
+        return False
+    onward = None
+    if goal is not None:
+        gd = math.hypot(goal[0] - p_i[0], goal[1] - p_i[1])
+        f = min(1.0, ONWARD / gd) if gd > 0.0 else 0.0
+        onward = (p_i[0] + f * (goal[0] - p_i[0]), p_i[1] + f * (goal[1] - p_i[1]))
+    for c in earlier:
+        if _seg_dist(x, y, *p_i, *c) < CLEARANCE:
+            return False
+        if onward is not None and _seg_dist(*p_i, *onward, *c) < CLEARANCE:
+            return False
+    return True
+
+
+def choose_detour(
+    pose: Pose, state: AvoidState, goal: tuple[float, float] | None, params: AvoidParams
+) -> tuple[tuple[float, float], float]:
+    """P_I and the heading to turn to. Eq. (5) with the turn away from α, as the paper
+    has it, whenever that detour clears the steel remembered (`_clear_of`). Only when it
+    does not (a second obstacle across a gap or a channel, a wall beside a box) is P_I
+    searched for: directions every 30° round the robot at L1 and 1.5·L1, keeping those
+    that clear, the one with the shortest way robot → P_I → goal; none: eq. (5)."""
+    assert state.target_yaw is not None and state.alpha is not None
+    p_eq5 = intermediate_waypoint(pose.x, pose.y, state.target_yaw, state.alpha,
+                                  params.detour_dist)
+    if not state.steel:
+        return p_eq5, state.target_yaw
+    *earlier_t, current_t = state.steel
+    current = (current_t[1], current_t[2])
+    earlier = tuple((c[1], c[2]) for c in earlier_t)
+    if not earlier or _clear_of(pose.x, pose.y, p_eq5, goal, current, earlier):
+        return p_eq5, state.target_yaw
+    best: tuple[float, tuple[float, float]] | None = None
+    for k in range(12):
+        a = pose.yaw + math.radians(30.0 * k)
+        for dist in (params.detour_dist, 1.5 * params.detour_dist):
+            p = (pose.x + dist * math.cos(a), pose.y + dist * math.sin(a))
+            if not _clear_of(pose.x, pose.y, p, goal, current, earlier):
+                continue
+            cost = dist + (math.hypot(goal[0] - p[0], goal[1] - p[1]) if goal else 0.0)
+            if best is None or cost < best[0]:
+                best = (cost, p)
+    if best is None:
+        return p_eq5, state.target_yaw
+    p = best[1]
+    return p, math.atan2(p[1] - pose.y, p[0] - pose.x)
+
+
+def _remember(steel: tuple[tuple[float, float, float], ...], t: float, point: tuple[float, float],
+              params: AvoidParams) -> tuple[tuple[float, float, float], ...]:
+    kept = tuple(s for s in steel if t - s[0] <= params.memory_s)
+    return (*kept, (t, *point))[-MAX_STEEL:] if params.memory_s > 0.0 else ((t, *point),)
+
+
+# ---------------------------------------------------------------------------
 # Transitions
 
 
@@ -198,9 +303,21 @@ def _enter(state: AvoidState, mode: Mode, t: float, **changes: object) -> AvoidS
     return replace(state, mode=mode, since=t, **changes)  # type: ignore[arg-type]
 
 
-def _clear(mode: Mode, t: float) -> AvoidState:
-    """Leave the protocol: forget the obstacle."""
-    return AvoidState(mode=mode, since=t)
+def _clear(state: AvoidState, mode: Mode, t: float, careful_until: float = -math.inf
+           ) -> AvoidState:
+    """Leave the protocol: forget the episode (but not the steel met, nor, for
+    `careful_until`, that it is near)."""
+    return AvoidState(mode=mode, since=t, careful_until=careful_until, steel=state.steel)
+
+
+@functools.lru_cache(maxsize=8)
+def careful_pursuit(params: AvoidParams) -> PursuitParams:
+    """The pursuit law near steel: cruise capped below the stability speed, so that the
+    next detection stops the ball abruptly (millimetres) instead of braking (v²/2a)."""
+    cap = params.careful_ratio * params.stability_speed
+    if params.pursuit.cruise_speed <= cap:
+        return params.pursuit
+    return replace(params.pursuit, cruise_speed=cap, min_speed=min(params.pursuit.min_speed, cap))
 
 
 def _drive(out: PursuitOutput, pose: Pose, params: AvoidParams, reason: str) -> WheelTarget:
@@ -231,6 +348,8 @@ def on_detection(
         target_yaw=wrap_angle(pose.yaw + turn * params.turn_angle),
         speed_at_detection=speed,
         braked=braked,
+        careful_until=state.careful_until,
+        steel=_remember(state.steel, t, steel_at(pose, alpha), params),
     )
     out = _zero("brake", params.brake_decel) if braked else _zero("stop", params.max_decel)
     return new, out, _event(t, state, new, "obstacle")
@@ -253,7 +372,8 @@ def step(
         return new
 
     if goal is None:
-        cur = state if state.mode is Mode.IDLE else go(state, _clear(Mode.IDLE, t), "no goal")
+        cur = state if state.mode is Mode.IDLE else go(state, _clear(state, Mode.IDLE, t),
+                                                        "no goal")
         return cur, _zero("idle", protective_decel(pose.v, params)), tuple(events)
 
     cur = state
@@ -267,9 +387,9 @@ def step(
         if cur.mode is Mode.DONE and final and near:
             pass
         elif not (out.reached and final):
-            cur = go(cur, _clear(Mode.TRACKING, t), "goal")
+            cur = go(cur, _clear(cur, Mode.TRACKING, t), "goal")
         elif cur.mode is Mode.IDLE:
-            cur = go(cur, _clear(Mode.DONE, t), "goal reached")
+            cur = go(cur, _clear(cur, Mode.DONE, t), "goal reached")
 
     if cur.mode is Mode.DONE:
         return cur, _zero("done", protective_decel(pose.v, params)), tuple(events)
@@ -293,8 +413,10 @@ def step(
         still_since = cur.still_since if cur.still_since is not None else cur.since
         if t - still_since < params.settle:
             return cur, _zero("stopped", params.max_decel), ()
-        assert cur.target_yaw is not None and cur.alpha is not None
-        p_i = intermediate_waypoint(pose.x, pose.y, cur.target_yaw, cur.alpha, params.detour_dist)
+        p_i, yaw = choose_detour(pose, cur, goal, params)
+        if yaw != cur.target_yaw:
+            turn = CCW if wrap_angle(yaw - pose.yaw) >= 0.0 else CW
+            cur = replace(cur, target_yaw=yaw, turn=turn)
         cur = go(cur, _enter(cur, Mode.TURNING, t, intermediate=p_i), "settled")
         return cur, _turn_output(cur, pose, params), tuple(events)
 
@@ -307,12 +429,13 @@ def step(
     # DETOUR: pure pursuit toward P_I until reached or timed out.
     via = cur.intermediate
     assert cur.mode is Mode.DETOUR and via is not None
+    careful = t + params.careful_s
     if t - cur.since >= params.detour_timeout:
-        cur = go(cur, _clear(Mode.TRACKING, t), "detour timeout")
+        cur = go(cur, _clear(cur, Mode.TRACKING, t, careful), "detour timeout")
         return _track(cur, t, pose, goal, params, final, events)
-    out = pursue(pose, via, params.pursuit, final=False)
+    out = pursue(pose, via, careful_pursuit(params), final=False)
     if out.reached:
-        cur = go(cur, _clear(Mode.TRACKING, t), "intermediate reached")
+        cur = go(cur, _clear(cur, Mode.TRACKING, t, careful), "intermediate reached")
         return _track(cur, t, pose, goal, params, final, events)
     return cur, _drive(out, pose, params, "rotate" if out.rotating else "detour"), tuple(events)
 
@@ -337,10 +460,12 @@ def _track(
     events: list[Transition],
 ) -> tuple[AvoidState, WheelTarget, tuple[Transition, ...]]:
     """TRACKING: pure pursuit toward the goal, recomputed from the current pose (so a
-    resume after a detour needs no extra step)."""
-    out = pursue(pose, goal, params.pursuit, final)
+    resume after a detour needs no extra step). Below the stability speed while
+    `careful_until` has not passed."""
+    law = careful_pursuit(params) if t < state.careful_until else params.pursuit
+    out = pursue(pose, goal, law, final)
     if out.reached and final:
-        done = _clear(Mode.DONE, t)
+        done = _clear(state, Mode.DONE, t)
         events.append(_event(t, state, done, "goal reached"))
         return done, _zero("done", protective_decel(pose.v, params)), tuple(events)
     reason = "reached" if out.reached else ("rotate" if out.rotating else "track")
