@@ -198,8 +198,8 @@ def is_still(pose: Pose, params: AvoidParams) -> bool:
 DETECT_REACH = 0.05  # m
 OBSTACLE_R = 0.03  # m
 # A path clears a remembered obstacle when it passes this far from the disc's centre:
-# the shell (3 cm), the disc and 1 cm.
-CLEARANCE = 0.07  # m
+# the shell (3 cm), the disc (3 cm) and 2.5 cm: a box is wider than the disc.
+CLEARANCE = 0.085  # m
 # How far past P_I the way on toward the goal must be clear.
 ONWARD = 0.2  # m
 MAX_STEEL = 8
@@ -219,56 +219,57 @@ def _seg_dist(ax: float, ay: float, bx: float, by: float, px: float, py: float) 
     return math.hypot(ax + u * dx - px, ay + u * dy - py)
 
 
-def _clear_of(x: float, y: float, p_i: tuple[float, float], goal: tuple[float, float] | None,
-              current: tuple[float, float], earlier: tuple[tuple[float, float], ...]) -> bool:
-    """The leg to P_I clears every remembered obstacle, and the first ONWARD of the way
-    from P_I toward the goal clears the ones met before this detection."""
-    if _seg_dist(x, y, *p_i, *current) < CLEARANCE:
-        return False
+def _shortfall(x: float, y: float, p_i: tuple[float, float], goal: tuple[float, float] | None,
+               current: tuple[float, float], earlier: tuple[tuple[float, float], ...]
+               ) -> float:
+    """How far (m) a detour via P_I falls short of clearing the steel remembered; 0: it
+    clears. The leg to P_I must pass every obstacle by CLEARANCE, or at least not come
+    nearer than the robot already is (moving away is always allowed); the first ONWARD
+    of the way from P_I toward the goal must pass the obstacles met before this one."""
+    worst = 0.0
     onward = None
-    if goal is not None:
+    if goal is not None and earlier:
         gd = math.hypot(goal[0] - p_i[0], goal[1] - p_i[1])
         f = min(1.0, ONWARD / gd) if gd > 0.0 else 0.0
         onward = (p_i[0] + f * (goal[0] - p_i[0]), p_i[1] + f * (goal[1] - p_i[1]))
-    for c in earlier:
-        if _seg_dist(x, y, *p_i, *c) < CLEARANCE:
-            return False
-        if onward is not None and _seg_dist(*p_i, *onward, *c) < CLEARANCE:
-            return False
-    return True
+    for c in (current, *earlier):
+        need = min(CLEARANCE, math.hypot(c[0] - x, c[1] - y))
+        worst = max(worst, need - _seg_dist(x, y, *p_i, *c))
+    for c in earlier if onward is not None else ():
+        worst = max(worst, CLEARANCE - _seg_dist(*p_i, *onward, *c))  # type: ignore[misc]
+    return worst
 
 
 def choose_detour(
     pose: Pose, state: AvoidState, goal: tuple[float, float] | None, params: AvoidParams
 ) -> tuple[tuple[float, float], float]:
     """P_I and the heading to turn to. Eq. (5) with the turn away from α, as the paper
-    has it, whenever that detour clears the steel remembered (`_clear_of`). Only when it
+    has it, whenever that detour clears the steel remembered (`_shortfall`). Only when it
     does not (a second obstacle across a gap or a channel, a wall beside a box) is P_I
-    searched for: directions every 30° round the robot at L1 and 1.5·L1, keeping those
-    that clear, the one with the shortest way robot → P_I → goal; none: eq. (5)."""
+    searched for: directions every 30° round the robot at L1, 1.5·L1 and 2·L1; of those
+    that clear, the one with the shortest way robot → P_I → goal; if none clears, the
+    one that falls least short."""
     assert state.target_yaw is not None and state.alpha is not None
     p_eq5 = intermediate_waypoint(pose.x, pose.y, state.target_yaw, state.alpha,
                                   params.detour_dist)
-    if not state.steel:
+    if len(state.steel) < 2:
         return p_eq5, state.target_yaw
     *earlier_t, current_t = state.steel
     current = (current_t[1], current_t[2])
     earlier = tuple((c[1], c[2]) for c in earlier_t)
-    if not earlier or _clear_of(pose.x, pose.y, p_eq5, goal, current, earlier):
+    if _shortfall(pose.x, pose.y, p_eq5, goal, current, earlier) == 0.0:
         return p_eq5, state.target_yaw
-    best: tuple[float, tuple[float, float]] | None = None
+    best: tuple[float, float, tuple[float, float]] | None = None
     for k in range(12):
         a = pose.yaw + math.radians(30.0 * k)
-        for dist in (params.detour_dist, 1.5 * params.detour_dist):
+        for dist in (params.detour_dist, 1.5 * params.detour_dist, 2.0 * params.detour_dist):
             p = (pose.x + dist * math.cos(a), pose.y + dist * math.sin(a))
-            if not _clear_of(pose.x, pose.y, p, goal, current, earlier):
-                continue
+            short = _shortfall(pose.x, pose.y, p, goal, current, earlier)
             cost = dist + (math.hypot(goal[0] - p[0], goal[1] - p[1]) if goal else 0.0)
-            if best is None or cost < best[0]:
-                best = (cost, p)
-    if best is None:
-        return p_eq5, state.target_yaw
-    p = best[1]
+            if best is None or (short, cost) < (best[0], best[1]):
+                best = (short, cost, p)
+    assert best is not None
+    p = best[2]
     return p, math.atan2(p[1] - pose.y, p[0] - pose.x)
 
 
