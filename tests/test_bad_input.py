@@ -21,9 +21,9 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers import ROOT
 from virgort.cli.common import ranged
 
-ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "config" / "scenarios" / "paper_right.toml")
 # Long-running commands (sim, bridge, firmware) must refuse at start-up: well inside this.
 TIMEOUT_S = 60.0

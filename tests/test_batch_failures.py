@@ -7,11 +7,11 @@ import json
 import subprocess
 import sys
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.helpers import ROOT
 from virgort.cli.harness import scenario_config
 from virgort.config import VirgoConfig, load_config
 from virgort.sim.scenario import (
@@ -22,7 +22,6 @@ from virgort.sim.scenario import (
     scenario_to_toml,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "config" / "scenarios"
 
 

@@ -11,8 +11,7 @@ from pathlib import Path
 import pytest
 
 from bench.__main__ import DOC, doc_path
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT
 
 
 @pytest.mark.parametrize(

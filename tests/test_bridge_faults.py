@@ -17,12 +17,10 @@ import time
 import pytest
 
 from hil.mock_firmware import PtyPort
-from virgort.config import VirgoConfig, ZenohConfig
-from virgort.runtime.clock import MonotonicClock
-from virgort.runtime.plant import PlantPorts
+from tests.helpers import plant_link
+from virgort.config import VirgoConfig
 from virgort.serial.bridge import FRAME_ERROR_FAULT_PER_S, SerialBridge
-from virgort.transport.session import free_tcp_port, open_session
-from virgort.transport.zenoh_plant import ZenohPlant
+from virgort.transport.session import free_tcp_port
 
 RETRY_S = 0.05  # serial.reconnect_s for these runs: many retries in a short window
 NOISE_BPS = 20_000  # random bytes a second: a 0x00 every ~256 ends one bad frame
@@ -47,19 +45,12 @@ class Watch:
         self._thread = threading.Thread(target=lambda: asyncio.run(self._main()), daemon=True)
 
     async def _main(self) -> None:
-        zc = ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(self.hub,))
-        with open_session(zc) as session:
-            plant = ZenohPlant(session, self.robot)
-            ports = PlantPorts.create(MonotonicClock())
-            task = asyncio.create_task(plant.run(ports))
+        async with plant_link(self.hub, self.robot) as (_, ports):
             while not self._stop.is_set():
                 st = ports.status.peek()
                 if st is not None:
                     self.faults, self.counters = st.value.faults, st.value.counters
                 await asyncio.sleep(0.01)
-            task.cancel()
-            await asyncio.gather(task, return_exceptions=True)
-            plant.close()
 
     def until(self, pred, timeout: float) -> bool:
         end = time.monotonic() + timeout

@@ -14,11 +14,11 @@ import re
 import subprocess
 import sys
 import typing
-from pathlib import Path
 
 import pytest
 from pydantic import BaseModel
 
+from tests.helpers import ROOT, client_session, wait
 from virgort.config import VirgoConfig, load_config, with_overrides
 from virgort.errors import ConfigError
 from virgort.messages import WheelCommand
@@ -27,7 +27,6 @@ from virgort.runtime.runtime import Runtime
 from virgort.sim.plant import InProcessPlant, run_world
 from virgort.sim.world import SimWorld
 
-ROOT = Path(__file__).resolve().parents[1]
 WATCHDOG_S = 0.2  # README: "stops its wheels by itself when commands stop for 200 ms"
 
 
@@ -96,10 +95,9 @@ def test_sim_process_watchdog_200ms_by_the_plants_own_clock() -> None:
     cross-process wall clock."""
     import zenoh  # noqa: F401  (the marker's dependency)
 
-    from virgort.config import ZenohConfig
     from virgort.transport import codec
     from virgort.transport.keys import RobotKeys
-    from virgort.transport.session import free_tcp_port, open_session
+    from virgort.transport.session import free_tcp_port
 
     port = free_tcp_port()
     hub = f"tcp/127.0.0.1:{port}"
@@ -109,12 +107,12 @@ def test_sim_process_watchdog_200ms_by_the_plants_own_clock() -> None:
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     status: list = []
     try:
-        with open_session(ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,))) as s:
+        with client_session(hub) as s:
             keys = RobotKeys("r1")
             s.declare_subscriber(keys.plant_status, lambda smp: status.append(
                 codec.decode_plant_status(smp.payload.to_bytes())))
             pub = s.declare_publisher(keys.wheels)
-            _wait(lambda: bool(status), 20)
+            wait(lambda: bool(status), 20)
             assert status, "the sim never published its status"
             sent = 0
             # Command until the plant has counted at least 20 of our commands (the route
@@ -129,7 +127,7 @@ def test_sim_process_watchdog_200ms_by_the_plants_own_clock() -> None:
                 if status[-1].counters.get("commands", 0) >= 20:
                     break
             final = sent
-            assert _wait(lambda: any(st.watchdog_stopped for st in status), 5), \
+            assert wait(lambda: any(st.watchdog_stopped for st in status), 5), \
                 "the watchdog never tripped"
     finally:
         proc.terminate()
@@ -147,17 +145,6 @@ def test_sim_process_watchdog_200ms_by_the_plants_own_clock() -> None:
           f"(plant clock)")
     assert hi >= WATCHDOG_S  # not before 200 ms
     assert lo <= WATCHDOG_S + 0.1  # and not much later (generous: a loaded 2-core box)
-
-
-def _wait(pred, timeout: float, step: float = 0.01) -> bool:
-    import time
-
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if pred():
-            return True
-        time.sleep(step)
-    return bool(pred())
 
 
 # --------------------------------------------------------------------------- NaN / inf

@@ -13,8 +13,7 @@ import time
 import pytest
 import zenoh
 
-from tests.test_duplicates import wait_ready
-from tests.test_zenoh_cli import ROOT, Procs, Watch, _wait
+from tests.helpers import ROOT, Procs, Watch, ready, wait
 from virgort.transport import client
 from virgort.transport.session import free_tcp_port
 
@@ -91,9 +90,9 @@ def robot():
     try:
         with p.session() as s:
             w = Watch(s, p.robot)
-            assert _wait(lambda: any(a for _, a in w.runtime_alive), 20), "no runtime"
-            assert _wait(lambda: bool(w.poses), 20), "no plant"
-        wait_ready(p)
+            assert wait(lambda: any(a for _, a in w.runtime_alive), 20), "no runtime"
+            assert wait(lambda: bool(w.poses), 20), "no plant"
+        ready(p)
         yield p
     finally:
         p.close()

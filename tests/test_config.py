@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 from pydantic import BaseModel
 
+from tests.helpers import ROOT
 from virgort.config import (
     VirgoConfig,
     load_config,
@@ -18,8 +18,6 @@ from virgort.config import (
     with_overrides,
 )
 from virgort.errors import ConfigError
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_shipped_virgo_toml_is_the_generated_defaults() -> None:

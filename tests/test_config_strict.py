@@ -6,16 +6,15 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
+from tests.helpers import ROOT
 from tests.test_runtime import _setup
 from virgort.config import VirgoConfig, load_config, with_overrides
 from virgort.errors import ConfigError
 from virgort.runtime.clock import run_virtual
 
-ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "config" / "scenarios" / "paper_right.toml"
 
 

@@ -513,6 +513,7 @@ def test_lasting_step_rebases_instead_of_flagging_forever():
     assert det.stats.rebases == 1
 
 
+@pytest.mark.slow  # a wall-clock bound: kept out of the quick run (review M7)
 def test_update_speed_sanity():
     """One update costs well under a millisecond (generous bound; see docs for figures)."""
     rng = np.random.default_rng(0)

@@ -12,29 +12,14 @@ import time
 
 import pytest
 
-from tests.test_zenoh_cli import ROOT, Procs, Watch, _start_mission, _wait
-from virgort.config import ZenohConfig, load_config
+from tests.helpers import ROOT, Watch, client_session, start_mission, wait
+from virgort.config import load_config
 from virgort.runtime.clock import MonotonicClock
 from virgort.runtime.runtime import Runtime
 from virgort.transport import client
-from virgort.transport.session import open_session
 from virgort.transport.zenoh_plant import ZenohPlant
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
-
-
-@pytest.fixture
-def procs():
-    made: list[Procs] = []
-
-    def make(**kw) -> Procs:
-        p = Procs(**kw)
-        made.append(p)
-        return p
-
-    yield make
-    for p in made:
-        p.close()
 
 
 def _status(p) -> dict:
@@ -44,31 +29,11 @@ def _status(p) -> dict:
         return client.data_or_raise(_call_retrying(s, p.robot, "status", None, None, 15.0))
 
 
-def wait_ready(p, timeout: float = 20.0) -> None:
-    """Until the runtime would accept a goto (plant link up, inputs fresh: `hold` null)."""
-    with p.session() as s:
-        t0 = time.monotonic()
-        while True:
-            try:
-                st = client.data_or_raise(client.call(s, p.robot, "status", timeout_s=2.0))
-                if st.get("hold") is None:
-                    return
-            except Exception as exc:  # not up yet
-                st = {"error": str(exc)}
-            assert time.monotonic() - t0 < timeout, f"runtime never ready: {st}"
-            time.sleep(0.1)
-
-
-def start_mission(p, w) -> None:
-    wait_ready(p)
-    _start_mission(p, w)
-
-
 def test_second_runtime_for_one_robot_refuses_to_start(procs):
     p = procs()
     with p.session() as s:
         w = Watch(s, p.robot)
-        assert _wait(lambda: any(a for _, a in w.runtime_alive), 15), "runtime never came up"
+        assert wait(lambda: any(a for _, a in w.runtime_alive), 15), "runtime never came up"
         second = subprocess.run(
             [sys.executable, "-m", "virgort", "run", "--robot", p.robot, *p.common],
             cwd=ROOT, capture_output=True, text=True, timeout=60)
@@ -85,13 +50,12 @@ def test_two_runtimes_racing_both_hold_until_one_is_gone(procs):
     cfg = load_config(None, ["safety.sensor_max_age_s=0.3", "safety.pose_max_age_s=0.3",
                              "safety.wheels_max_age_s=0.3", "safety.recover_s=0.3"])
     hub = f"tcp/127.0.0.1:{p.port}"
-    zc = ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,))
     with p.session() as s:
         w = Watch(s, p.robot)
         start_mission(p, w)  # the process runtime drives the robot
 
         async def main() -> tuple[dict, dict, dict]:
-            with open_session(zc) as sb:
+            with client_session(hub) as sb:
                 plant = ZenohPlant(sb, p.robot)
                 rt = Runtime(cfg, plant, MonotonicClock())
                 task = asyncio.create_task(rt.run())
@@ -125,7 +89,7 @@ def test_two_runtimes_racing_both_hold_until_one_is_gone(procs):
 
         ours, theirs, after = asyncio.run(main())
         # The hold lifted, the mission carries on.
-        assert _wait(w.moving, 10), "robot never moved again"
+        assert wait(w.moving, 10), "robot never moved again"
     for st in (ours, theirs):
         assert "conflict:runtime" in str(st["safe_stop"]), st
         assert st["wheels"] == {"left_mps": 0.0, "right_mps": 0.0}, st
@@ -136,7 +100,7 @@ def test_two_plants_for_one_robot_hold_it(procs):
     p = procs()
     with p.session() as s:
         w = Watch(s, p.robot)
-        assert _wait(lambda: any(a for _, a in w.runtime_alive), 15)
+        assert wait(lambda: any(a for _, a in w.runtime_alive), 15)
         p.start("sim2", ["sim", "--robot", p.robot])
         t0 = time.monotonic()
         while "conflict:plant" not in str(_status(p).get("safe_stop")):
@@ -167,7 +131,7 @@ def _first_lines(argv: list[str], want: list[str], tmp_path, timeout: float = 30
         proc = subprocess.Popen([sys.executable, "-m", "virgort", *argv], cwd=ROOT,
                                 stdout=subprocess.DEVNULL, stderr=err, text=True)
         try:
-            assert _wait(lambda: all(w in log.read_text() for w in want)
+            assert wait(lambda: all(w in log.read_text() for w in want)
                          or proc.poll() is not None, timeout)
         finally:
             if proc.poll() is None:

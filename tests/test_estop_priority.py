@@ -32,13 +32,12 @@ def test_estop_answered_and_wheels_zero_under_status_flood():
 
 @pytest.mark.parametrize(("verb", "queries", "ok"), [("estop", 4, True), ("stop", 4, True),
                                                       ("status", 1, False)])
-def test_cli_retries_stops_on_busy(verb, queries, ok):
+def test_cli_retries_stops_on_busy(verb, queries, ok, zenoh_pair):
     """`virgort cmd estop|stop` asks again while a (rate-limiting) runtime says busy;
     other verbs report busy at once."""
     from virgort.cli.net import _call_retrying
     from virgort.transport.commands import error_reply, ok_reply
     from virgort.transport.keys import RobotKeys
-    from virgort.transport.session import free_tcp_port, loopback_pair, open_session
 
     seen: list[str] = []
 
@@ -48,12 +47,11 @@ def test_cli_retries_stops_on_busy(verb, queries, ok):
                 else ok_reply({"accepted": verb}))
         q.drop()
 
-    a, b = loopback_pair(free_tcp_port())
-    with open_session(a) as sa, open_session(b) as sb:
-        qable = sa.declare_queryable(RobotKeys("r1").cmd_all, on_query)
-        try:
-            reply = _call_retrying(sb, "r1", verb, None, None, 10.0)
-        finally:
-            qable.undeclare()
+    sa, sb = zenoh_pair
+    qable = sa.declare_queryable(RobotKeys("r1").cmd_all, on_query)
+    try:
+        reply = _call_retrying(sb, "r1", verb, None, None, 10.0)
+    finally:
+        qable.undeclare()
     assert reply["ok"] is ok, reply
     assert len(seen) == queries, seen

@@ -154,23 +154,23 @@ def test_sigint_to_virgort_run_mid_motion_stops_the_wheels_without_tumble() -> N
     exit 0, the last wheel command it published is (0, 0), the commands on the way down
     ramp (a brake, not an abrupt stop), the plant's speed reaches zero and it never
     reports a tumble."""
-    from tests.test_zenoh_cli import Procs, Watch, _start_mission, _wait
+    from tests.helpers import Procs, Watch, start_mission, wait
 
     p = Procs(run_args=["--set", "controller.cruise_speed_mps=0.06"])
     try:
         with p.session() as s:
             w = Watch(s, "r1")
-            _start_mission(p, w, "2.0", "0.0")
-            assert _wait(lambda: w.poses[-1][1].v > 0.055, 10), "never reached 6 cm/s"
+            start_mission(p, w, "2.0", "0.0")
+            assert wait(lambda: w.poses[-1][1].v > 0.055, 10), "never reached 6 cm/s"
             t0 = time.monotonic()
             p.procs["run"].send_signal(signal.SIGINT)
             rc = p.procs["run"].wait(10)
             took = time.monotonic() - t0
             assert rc == 0, p.procs["run"].stderr.read() if p.procs["run"].stderr else ""
-            assert _wait(lambda: w.stopped_after(t0) is not None, 5)
+            assert wait(lambda: w.stopped_after(t0) is not None, 5)
             # Let any late status arrive: wait for one plant status after the stop.
             t_stop = time.monotonic()
-            assert _wait(lambda: any(t > t_stop for t, _ in w.status), 5)
+            assert wait(lambda: any(t > t_stop for t, _ in w.status), 5)
             wheels = [c for t, c in w.wheels if t >= t0]
             last = w.wheels[-1][1]
             assert (last.left, last.right) == (0.0, 0.0), last

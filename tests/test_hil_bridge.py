@@ -6,44 +6,14 @@ import asyncio
 import json
 import signal
 import subprocess
-import sys
 import time
 
 import pytest
 
-from virgort.config import ZenohConfig
+from tests.helpers import hub_endpoint, plant_link, start_bridge, until
 from virgort.messages import WheelCommand
-from virgort.runtime.clock import MonotonicClock
-from virgort.runtime.plant import PlantPorts
-from virgort.transport.session import free_tcp_port, open_session
-from virgort.transport.zenoh_plant import ZenohPlant
 
 pytestmark = [pytest.mark.hil, pytest.mark.zenoh]
-
-
-async def _until(pred, timeout=5.0):
-    t0 = time.monotonic()
-    while not pred():
-        if time.monotonic() - t0 > timeout:
-            return False
-        await asyncio.sleep(0.01)
-    return True
-
-
-def _start(fw_args: list[str], hub: str, robot: str):
-    fw = subprocess.Popen([sys.executable, "-m", "hil.mock_firmware", *fw_args],
-                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    path = fw.stdout.readline().strip()
-    br = subprocess.Popen(
-        [sys.executable, "-m", "virgort", "bridge", "--robot", robot, "--serial", path,
-         "--listen", hub, "--no-multicast-scouting", "--set", "zenoh.connect=[]"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    return fw, br
-
-
-def _events(err: str) -> list[dict]:
-    """The firmware's JSON event lines in its stderr (test_signals reads them too)."""
-    return [json.loads(x) for x in err.splitlines() if x.startswith("{")]
 
 
 class FwEvents:
@@ -67,7 +37,7 @@ class FwEvents:
                 self.rest.append(line)
 
     async def wait_for(self, event: str, after: float, timeout: float = 5.0) -> bool:
-        return await _until(lambda: any(e["event"] == event and e["t"] > after
+        return await until(lambda: any(e["event"] == event and e["t"] > after
                                         for e in list(self.events)), timeout)
 
     def finish(self, timeout: float = 5.0) -> list[dict]:
@@ -79,17 +49,13 @@ def test_chain_drives_with_faults_and_stops_when_the_bridge_dies():
     """With 1 % corrupted and 1 % dropped frames the robot drives on command, the errors
     are counted, and after SIGKILL of the bridge the firmware watchdog stops the wheels
     within 200 ms of the bridge's last frame."""
-    hub = f"tcp/127.0.0.1:{free_tcp_port()}"
-    fw, br = _start(["--corrupt-rate", "0.01", "--drop-rate", "0.01"], hub, "hil1")
+    hub = hub_endpoint()
+    fw, br = start_bridge(["--corrupt-rate", "0.01", "--drop-rate", "0.01"], hub, "hil1")
     fw_events = FwEvents(fw)
     try:
         async def main():
-            zc = ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,))
-            with open_session(zc) as session:
-                plant = ZenohPlant(session, "hil1")
-                ports = PlantPorts.create(MonotonicClock())
-                task = asyncio.create_task(plant.run(ports))
-                assert await _until(lambda: ports.pose.peek() is not None, 10.0)
+            async with plant_link(hub, "hil1") as (plant, ports):
+                assert await until(lambda: ports.pose.peek() is not None, 10.0)
                 x0 = ports.pose.peek().value.x
                 t0 = time.monotonic()
                 n = 0
@@ -103,9 +69,6 @@ def test_chain_drives_with_faults_and_stops_when_the_bridge_dies():
                 br.kill()
                 t_kill = time.monotonic()
                 await fw_events.wait_for("watchdog_trip", t_kill)
-                task.cancel()
-                await asyncio.gather(task, return_exceptions=True)
-                plant.close()
                 return moved, mags, status, t_kill
 
         moved, mags, status, t_kill = asyncio.run(main())
@@ -133,17 +96,13 @@ def test_chain_drives_with_faults_and_stops_when_the_bridge_dies():
 
 def test_sigint_sends_zero_and_exits_0():
     """SIGINT makes the bridge send zero wheels and exit 0 (no watchdog trip needed)."""
-    hub = f"tcp/127.0.0.1:{free_tcp_port()}"
-    fw, br = _start(["--log-targets"], hub, "hil2")
+    hub = hub_endpoint()
+    fw, br = start_bridge(["--log-targets"], hub, "hil2")
     fw_events = FwEvents(fw)
     try:
         async def main():
-            zc = ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,))
-            with open_session(zc) as session:
-                plant = ZenohPlant(session, "hil2")
-                ports = PlantPorts.create(MonotonicClock())
-                task = asyncio.create_task(plant.run(ports))
-                assert await _until(lambda: ports.pose.peek() is not None, 10.0)
+            async with plant_link(hub, "hil2") as (plant, ports):
+                assert await until(lambda: ports.pose.peek() is not None, 10.0)
                 for n in range(10):
                     plant.command_wheels(WheelCommand(time.monotonic(), n, 0.04, 0.04, "t"))
                     await asyncio.sleep(0.02)
@@ -151,9 +110,6 @@ def test_sigint_sends_zero_and_exits_0():
                 br.send_signal(signal.SIGINT)
                 rc = await asyncio.to_thread(br.wait, 5)
                 await fw_events.wait_for("watchdog_trip", t_sig)
-                task.cancel()
-                await asyncio.gather(task, return_exceptions=True)
-                plant.close()
                 return rc
 
         rc = asyncio.run(main())

@@ -6,7 +6,6 @@ directions, a firmware reset and an unplugged port. Run with -s to see the figur
 from __future__ import annotations
 
 import contextlib
-import itertools
 import json
 import re
 import signal
@@ -17,19 +16,13 @@ from pathlib import Path
 
 import pytest
 
-from virgort.config import VirgoConfig, ZenohConfig
+from tests.helpers import RELAX, ROOT, Watch, client_session, closing_all, ready, wait
+from virgort.config import VirgoConfig
 from virgort.transport import codec
 from virgort.transport.keys import RobotKeys
-from virgort.transport.session import free_tcp_port, open_session
+from virgort.transport.session import free_tcp_port
 
 pytestmark = [pytest.mark.hil, pytest.mark.zenoh]
-
-ROOT = Path(__file__).resolve().parents[1]
-# Process start-up on a busy 2-core machine can starve the others for ~100 ms; the
-# runtime's input ages are relaxed so such a hiccup does not cause a safe stop.
-RELAX = ["--set", "safety.sensor_max_age_s=0.3", "--set", "safety.pose_max_age_s=0.3",
-         "--set", "safety.wheels_max_age_s=0.3"]
-
 
 class Chain:
     """Firmware, bridge and runtime for one robot on a private Zenoh endpoint."""
@@ -66,24 +59,10 @@ class Chain:
     def ready(self, timeout: float = 30.0) -> None:
         """Until the runtime would accept a goto (a goto while it is held, before the
         bridge's link is up, is refused rather than queued)."""
-        from virgort.transport import client
-
-        with self.session() as s:
-            t0 = time.monotonic()
-            while True:
-                try:
-                    st = client.data_or_raise(client.call(s, self.robot, "status",
-                                                          timeout_s=2.0))
-                    if st.get("hold") is None:
-                        return
-                except Exception as exc:  # not up yet
-                    st = {"error": str(exc)}
-                assert time.monotonic() - t0 < timeout, f"never ready: {st}"
-                time.sleep(0.1)
+        ready(self, timeout=timeout)
 
     def session(self):
-        hub = f"tcp/127.0.0.1:{self.port}"
-        return open_session(ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,)))
+        return client_session(f"tcp/127.0.0.1:{self.port}")
 
     def stop_firmware(self) -> list[dict]:
         """SIGINT the firmware; its JSON events (the last is `exit`, with totals)."""
@@ -108,48 +87,8 @@ class Chain:
 
 @pytest.fixture
 def chain():
-    made: list[Chain] = []
-
-    def make(*args, **kw) -> Chain:
-        c = Chain(*args, **kw)
-        made.append(c)
-        return c
-
-    yield make
-    for c in made:
-        c.close()
-
-
-def _wait(pred, timeout: float, step: float = 0.05) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
-
-
-class Watch:
-    """The robot's mag and pose as they arrive on Zenoh (arrival time, monotonic)."""
-
-    def __init__(self, session, robot: str):
-        k = RobotKeys(robot)
-        self.mag: list[float] = []
-        self.poses: list[tuple[float, object]] = []
-        self._subs = [
-            session.declare_subscriber(k.mag, lambda s: self.mag.append(time.monotonic())),
-            session.declare_subscriber(k.pose, lambda s: self.poses.append(
-                (time.monotonic(), codec.decode_pose(s.payload.to_bytes())))),
-        ]
-
-    def x(self) -> float:
-        return self.poses[-1][1].x if self.poses else float("nan")
-
-    def max_jump_m(self) -> float:
-        """Largest step between consecutive poses (a re-anchoring error shows here)."""
-        ps = [p for _, p in self.poses]
-        return max((abs(b.x - a.x) + abs(b.y - a.y) for a, b in itertools.pairwise(ps)),
-                   default=0.0)
+    with closing_all(Chain) as make:
+        yield make
 
 
 def _paper_variant(tmp_path: Path) -> Path:
@@ -221,7 +160,7 @@ def test_corrupt_commands_are_counted_and_never_acted_on(chain):
         sub = s.declare_subscriber(RobotKeys("hilc").wheels, lambda smp: sent.append(
             (lambda w: (w.left, w.right))(codec.decode_wheels(smp.payload.to_bytes()))))
         # The subscription is live once it sees the runtime's idle keepalive.
-        assert _wait(lambda: bool(sent), 20), "no wheel commands seen on Zenoh"
+        assert wait(lambda: bool(sent), 20), "no wheel commands seen on Zenoh"
         c.ready()
         out = c.cmd("goto", "0.1", "0.0")
         assert out.returncode == 0, out.stdout + out.stderr
@@ -260,7 +199,7 @@ def test_chain_recovers_after_a_firmware_reset(chain):
         w = Watch(s, "hilr")
         c.ready()
         assert c.cmd("goto", "0.2", "0.0").returncode == 0
-        assert _wait(lambda: w.x() > 0.06, 20)
+        assert wait(lambda: w.x() > 0.06, 20)
         c.fw.send_signal(signal.SIGUSR1)
         t_reset = time.monotonic()
         idle = c.cmd("wait-idle", "--timeout", "30", timeout=40)
@@ -295,7 +234,7 @@ def test_chain_recovers_after_the_port_disappears(chain):
         w = Watch(s, "hild")
         c.ready()
         assert c.cmd("goto", "0.2", "0.0").returncode == 0
-        assert _wait(lambda: w.x() > 0.06, 20)
+        assert wait(lambda: w.x() > 0.06, 20)
         c.fw.send_signal(signal.SIGUSR2)
         idle = c.cmd("wait-idle", "--timeout", "30", timeout=40)
         st = c.status()

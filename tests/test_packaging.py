@@ -4,16 +4,14 @@ The development tools still run from a checkout."""
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 import tomllib
 import zipfile
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT
 
 
 def test_package_data_patterns_all_match_files():
@@ -26,18 +24,10 @@ def test_package_data_patterns_all_match_files():
 
 
 @pytest.mark.slow
-def test_wheel_holds_only_the_virgort_namespace(tmp_path):
+def test_wheel_holds_only_the_virgort_namespace(built_wheel):
     """`pip wheel .` → top-level entries are `virgort/` and its dist-info, nothing else,
     and every module of the source tree is in it."""
-    # A clean copy: setuptools packs stale files left in an old build/ into the wheel.
-    src = tmp_path / "src"
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
-        "build", "*.egg-info", ".git", ".*cache", ".hypothesis", ".ci-venv", "__pycache__"))
-    out = tmp_path / "dist"
-    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
-                        str(out), str(src)], capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
-    (wheel,) = out.glob("virgort-*.whl")
+    src, wheel = built_wheel.src, built_wheel.wheel
     names = zipfile.ZipFile(wheel).namelist()
     top = {n.split("/")[0] for n in names}
     assert {t for t in top if not t.endswith(".dist-info")} == {"virgort"}, sorted(top)

@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.helpers import ROOT
 from virgort.config import VirgoConfig, load_config
 from virgort.errors import ConfigError, ScenarioError
 from virgort.sim.scenario import load_scenario, randomize
 
-ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "config" / "scenarios"
 WP = "[[waypoints]]\nx_m = 0.5\ny_m = 0.0\n"
 

@@ -8,17 +8,9 @@ import select
 import time
 
 from hil.mock_firmware import PtyPort
+from tests.helpers import until
 from virgort.serial.link import SerialLink
 from virgort.serial.protocol import Frame, FrameDecoder, FrameEncoder, Heartbeat, Wheels
-
-
-async def _until(pred, timeout=3.0):
-    t0 = time.monotonic()
-    while not pred():
-        if time.monotonic() - t0 > timeout:
-            return False
-        await asyncio.sleep(0.005)
-    return True
 
 
 def _read_master(fd: int, timeout: float = 1.0) -> bytes:
@@ -49,7 +41,7 @@ def test_frames_cross_a_pty_both_ways(tmp_path):
             bad = bytearray(enc.encode(Heartbeat(0.5)))
             bad[2] ^= 0x01
             os.write(port.fd, first + bytes(bad) + enc.encode(Heartbeat(1)))
-            assert await _until(lambda: len(got) == 2)
+            assert await until(lambda: len(got) == 2)
             assert link.send(Wheels(0.02, -0.02))
             data = await asyncio.to_thread(_read_master, port.fd)
             return link.counters(), data
@@ -77,15 +69,15 @@ def test_reconnects_when_the_port_vanishes_and_returns(tmp_path):
         try:
             assert await link.wait_connected(2.0)
             port.close()
-            assert await _until(lambda: not link.connected)
+            assert await until(lambda: not link.connected)
             assert not link.send(Wheels(0.0, 0.0))  # counted as dropped, never blocks
             await asyncio.sleep(0.3)
             port.open()
             t_back = time.monotonic()
-            assert await _until(lambda: link.connected)
+            assert await until(lambda: link.connected)
             reconnect_s = time.monotonic() - t_back
             os.write(port.fd, FrameEncoder().encode(Heartbeat(2.0)))
-            assert await _until(lambda: link.counters()["frames_rx"] >= 1)
+            assert await until(lambda: link.counters()["frames_rx"] >= 1)
             return link.counters(), reconnect_s
         finally:
             task.cancel()

@@ -10,15 +10,18 @@ import time
 
 import pytest
 
-from tests.test_duplicates import start_mission
-from tests.test_hil_bridge import _events, _start, _until
-from tests.test_zenoh_cli import Procs, Watch, _wait
-from virgort.config import ZenohConfig
+from tests.helpers import (
+    Procs,
+    Watch,
+    firmware_events,
+    hub_endpoint,
+    plant_link,
+    start_bridge,
+    start_mission,
+    until,
+    wait,
+)
 from virgort.messages import WheelCommand
-from virgort.runtime.clock import MonotonicClock
-from virgort.runtime.plant import PlantPorts
-from virgort.transport.session import free_tcp_port, open_session
-from virgort.transport.zenoh_plant import ZenohPlant
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
 
@@ -33,7 +36,7 @@ def test_run_mid_motion_signal_stops_wheels_and_exits_0(sig):
             t0 = time.monotonic()
             p.procs["run"].send_signal(sig)
             rc = p.procs["run"].wait(10)
-            assert _wait(lambda: w.stopped_after(t0) is not None, 3)
+            assert wait(lambda: w.stopped_after(t0) is not None, 3)
             last = w.wheels[-1][1]
     finally:
         p.close()
@@ -46,7 +49,7 @@ def test_sim_sighup_exits_0_with_summary():
     try:
         with p.session() as s:
             w = Watch(s, "r1")
-            assert _wait(lambda: bool(w.poses), 15), "sim never published"
+            assert wait(lambda: bool(w.poses), 15), "sim never published"
         p.procs["sim"].send_signal(signal.SIGHUP)
         _, err = p.procs["sim"].communicate(timeout=10)
         rc = p.procs["sim"].returncode
@@ -58,25 +61,18 @@ def test_sim_sighup_exits_0_with_summary():
 
 @pytest.mark.hil
 def test_bridge_sighup_sends_zero_and_exits_0():
-    hub = f"tcp/127.0.0.1:{free_tcp_port()}"
-    fw, br = _start([], hub, "hil3")
+    hub = hub_endpoint()
+    fw, br = start_bridge([], hub, "hil3")
     try:
         async def main() -> int:
-            zc = ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,))
-            with open_session(zc) as session:
-                plant = ZenohPlant(session, "hil3")
-                ports = PlantPorts.create(MonotonicClock())
-                task = asyncio.create_task(plant.run(ports))
-                assert await _until(lambda: ports.pose.peek() is not None, 10.0)
+            async with plant_link(hub, "hil3") as (plant, ports):
+                assert await until(lambda: ports.pose.peek() is not None, 10.0)
                 for n in range(10):
                     plant.command_wheels(WheelCommand(time.monotonic(), n, 0.04, 0.04, "t"))
                     await asyncio.sleep(0.02)
                 br.send_signal(signal.SIGHUP)
                 rc = await asyncio.to_thread(br.wait, 5)
                 await asyncio.sleep(0.4)
-                task.cancel()
-                await asyncio.gather(task, return_exceptions=True)
-                plant.close()
                 return rc
 
         rc = asyncio.run(main())
@@ -86,5 +82,5 @@ def test_bridge_sighup_sends_zero_and_exits_0():
         _, err = fw.communicate(timeout=5)
     assert rc == 0
     # The bridge's zero reached the firmware before its silence tripped the watchdog.
-    stops = [e for e in _events(err) if e["event"] == "wheels_stopped"]
+    stops = [e for e in firmware_events(err) if e["event"] == "wheels_stopped"]
     assert stops and stops[0]["since_last_cmd_s"] <= 0.21, stops

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT
+
 UNITS = {"virgort@.service": "virgort.service",
          "virgort-bridge@.service": "virgort-bridge.service"}
 MAX_EXPOSURE = 2.0

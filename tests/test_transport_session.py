@@ -8,11 +8,11 @@ import json
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 import zenoh
 
+from tests.helpers import ROOT
 from virgort.config import ZenohConfig
 from virgort.transport.session import (
     add_session_args,
@@ -22,7 +22,6 @@ from virgort.transport.session import (
     zenoh_config_from_args,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "config" / "zenoh").glob("*.json5"))
 
 

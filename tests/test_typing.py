@@ -4,16 +4,14 @@ flag of `mypy --strict` (`strict = true` itself is global-only)."""
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 import tomllib
 import zipfile
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT
 
 # The per-module flags `mypy --strict` turns on (warn_redundant_casts and
 # warn_unused_configs are global-only and sit in [tool.mypy]).
@@ -70,14 +68,7 @@ def test_plain_mypy_from_the_root_is_clean() -> None:
 
 
 @pytest.mark.slow
-def test_wheel_ships_py_typed(tmp_path: Path) -> None:
+def test_wheel_ships_py_typed(built_wheel) -> None:
     """`pip wheel .` puts `virgort/py.typed` into the wheel."""
-    src = tmp_path / "src"
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
-        "build", "*.egg-info", ".git", ".*cache", ".hypothesis", ".ci-venv", "__pycache__"))
-    out = tmp_path / "dist"
-    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
-                        str(out), str(src)], capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
-    (wheel,) = out.glob("virgort-*.whl")
+    wheel = built_wheel.wheel
     assert "virgort/py.typed" in zipfile.ZipFile(wheel).namelist()

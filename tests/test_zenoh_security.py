@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from tests.helpers import ROOT, loop_thread, wait
 from virgort.config import CommandsConfig, ZenohConfig
 from virgort.errors import CommandError
 from virgort.messages import Pose, WheelCommand
@@ -25,7 +26,6 @@ from virgort.transport.session import build_zenoh_config, free_tcp_port
 
 pytestmark = pytest.mark.zenoh
 
-ROOT = Path(__file__).resolve().parents[1]
 ZDIR = ROOT / "config" / "zenoh"
 K = RobotKeys("r1")
 
@@ -54,36 +54,22 @@ def _conf(name: str, endpoint: str, **extra: str) -> zenoh.Config:
     return conf
 
 
-def _wait(pred, timeout=3.0):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if pred():
-            return True
-        time.sleep(0.02)
-    return pred()
-
-
 @pytest.fixture(scope="module")
 def net():
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"
-    loop = asyncio.new_event_loop()
-    th = threading.Thread(target=loop.run_forever, daemon=True)
-    th.start()
-    router = zenoh.open(_conf("router.json5", ep))
-    sessions = {who: zenoh.open(_conf(f"client-{who}.json5", ep))
-                for who in ("runtime", "plant", "operator", "viewer")}
-    fake = Fake()
-    server = CommandServer(sessions["runtime"], "r1", fake, CommandsConfig(), loop)
-    try:
-        yield ep, sessions, fake
-    finally:
-        server.close()
-        for s in sessions.values():
-            s.close()
-        router.close()
-        loop.call_soon_threadsafe(loop.stop)
-        th.join(2)
-        loop.close()
+    with loop_thread() as loop:
+        router = zenoh.open(_conf("router.json5", ep))
+        sessions = {who: zenoh.open(_conf(f"client-{who}.json5", ep))
+                    for who in ("runtime", "plant", "operator", "viewer")}
+        fake = Fake()
+        server = CommandServer(sessions["runtime"], "r1", fake, CommandsConfig(), loop)
+        try:
+            yield ep, sessions, fake
+        finally:
+            server.close()
+            for s in sessions.values():
+                s.close()
+            router.close()
 
 
 def test_operator_can_command(net):
@@ -149,13 +135,13 @@ def test_only_runtime_drives_wheels(net):
             seq += 1
             s["runtime"].put(K.wheels, codec.encode_wheels(
                 WheelCommand(0.0, seq, 0.0, 0.0, "rt")))
-            _wait(lambda: bool(got), 0.02)
+            wait(lambda: bool(got), 0.02)
         assert got, "the runtime's wheel commands never reached the plant"
         for who in ("viewer", "operator"):
             s[who].put(K.wheels, codec.encode_wheels(WheelCommand(0.0, 1, 0.06, 0.06, who)))
         s["runtime"].put(K.wheels, codec.encode_wheels(
             WheelCommand(0.0, 10_000, 0.0, 0.0, "fence")))
-        assert _wait(lambda: any(c.reason == "fence" for c in got))
+        assert wait(lambda: any(c.reason == "fence" for c in got))
         assert {c.reason for c in got} == {"rt", "fence"}, [c.reason for c in got]
     finally:
         sub.undeclare()
@@ -172,13 +158,13 @@ def test_only_plant_publishes_state_and_viewer_reads_it(net):
         for who in got]
     try:
         # The route first: the plant's pose (seq 100) is sent until both receive it.
-        assert _wait(lambda: (s["plant"].put(K.pose, codec.encode_pose(
+        assert wait(lambda: (s["plant"].put(K.pose, codec.encode_pose(
             Pose(0.0, 100, 0.1, 0.2, 0.3))), all(100 in v for v in got.values()))[1])
         for seq, who in enumerate(fakers):
             s[who].put(K.pose, codec.encode_pose(Pose(0.0, seq, 9.0, 9.0, 0.0)))
         # Then a fence from the plant: once it arrives, a fake let through would have.
         s["plant"].put(K.pose, codec.encode_pose(Pose(0.0, 10, 0.1, 0.2, 0.3)))
-        assert _wait(lambda: all(10 in v for v in got.values()))
+        assert wait(lambda: all(10 in v for v in got.values()))
         for who, seqs in got.items():
             own = fakers.index(who)
             assert {q for q in seqs if q != own} == {100, 10}, (who, seqs)
@@ -334,7 +320,7 @@ def test_cli_processes_with_the_shipped_role_configs(tmp_path):
             with socket.socket() as sock:
                 return sock.connect_ex((host, int(port))) == 0
 
-        assert _wait(listening, 15.0), "the router never listened"
+        assert wait(listening, 15.0), "the router never listened"
         procs.append(start("sim", "--robot", "r1", "--zenoh-config",
                            str(zdir / "client-plant.json5"), "--connect", ep))
         procs.append(start("run", "--robot", "r1", "--zenoh-config",
