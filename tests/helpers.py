@@ -146,7 +146,7 @@ class Watch:
     liveliness; each list holds (arrival time on the monotonic clock, decoded value),
     `events` the decoded events and `mag` the arrival times."""
 
-    def __init__(self, session: zenoh.Session, robot: str):
+    def __init__(self, session: zenoh.Session, robot: str) -> None:
         k = RobotKeys(robot)
         self.mag: list[float] = []
         self.poses: list[tuple[float, Any]] = []
@@ -203,7 +203,7 @@ class Procs:
     """sim and run processes sharing a private discovery endpoint on 127.0.0.1."""
 
     def __init__(self, robot: str = "r1", sim_args: list[str] | None = None,
-                 run_args: list[str] | None = None):
+                 run_args: list[str] | None = None) -> None:
         self.robot = robot
         self.port = free_tcp_port()
         self.common = ["--set", f'zenoh.discovery_endpoint="tcp/127.0.0.1:{self.port}"']

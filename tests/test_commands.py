@@ -134,7 +134,7 @@ def test_every_verb_answers(rig):
 
 
 @pytest.mark.parametrize(
-    "verb,body,code,field",
+    ("verb", "body", "code", "field"),
     [
         ("goto", {"x_m": 20.0, "y_m": 0}, "bad_request", "x_m"),
         ("goto", {"x_m": "1", "y_m": 0}, "bad_request", "x_m"),

@@ -187,7 +187,7 @@ def test_earth_uncertainty_table(spread, bound_ut, weight, noise_ut, expect_ut):
 
 def test_config_rejects_admit_above_threshold():
     """A reference admission level at or above the threshold is a config error."""
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError):  # noqa: PT011 - any refusal; its wording is not the claim
         DetectorConfig(admit_ut=30.0)
 
 

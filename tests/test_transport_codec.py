@@ -58,11 +58,11 @@ def test_key_layout():
 @pytest.mark.parametrize("bad", ["", "a/b", "r*", "$x", "r 1", "x" * 33, "**"])
 def test_robot_id_rejects_key_syntax(bad):
     """A robot id that would break or widen a key expression is refused."""
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError):  # noqa: PT011 - any refusal; its wording is not the claim
         keys.RobotKeys(bad)
 
 
-@pytest.mark.parametrize("strategy,enc,dec", CODECS)
+@pytest.mark.parametrize(("strategy", "enc", "dec"), CODECS)
 @settings(max_examples=60, deadline=None)
 @given(data=st.data())
 def test_round_trip(strategy, enc, dec, data):
@@ -80,7 +80,7 @@ def test_payload_is_compact_json_with_t_and_seq():
 
 
 @pytest.mark.parametrize(
-    "payload,field",
+    ("payload", "field"),
     [
         (b'{"t":1,"seq":1,"left":NaN,"right":0}', None),
         (b'{"t":1,"seq":1,"left":Infinity,"right":0}', None),

@@ -18,7 +18,8 @@ class ConfigError(VirgortError):
     `source` names the file or override, `field` the dotted key that was wrong.
     """
 
-    def __init__(self, message: str, *, source: str | None = None, field: str | None = None):
+    def __init__(self, message: str, *, source: str | None = None,
+                 field: str | None = None) -> None:
         self.source = source
         self.field = field
         prefix = ""
@@ -48,7 +49,7 @@ class PeerGone(ChannelError):
 class SafetyStop(VirgortError):
     """The runtime stopped the robot on purpose; `reason` says why."""
 
-    def __init__(self, reason: str):
+    def __init__(self, reason: str) -> None:
         self.reason = reason
         super().__init__(reason)
 
@@ -64,7 +65,7 @@ class TransportError(VirgortError):
 class FrameError(TransportError):
     """A serial frame could not be decoded (framing, CRC, version, length, type)."""
 
-    def __init__(self, message: str, *, kind: str):
+    def __init__(self, message: str, *, kind: str) -> None:
         self.kind = kind  # "framing" | "crc" | "version" | "length" | "type"
         super().__init__(message)
 
@@ -72,7 +73,7 @@ class FrameError(TransportError):
 class CommandError(VirgortError):
     """A remote command was rejected; `code` is machine-readable, e.g. 'bad_request'."""
 
-    def __init__(self, code: str, message: str, *, field: str | None = None):
+    def __init__(self, code: str, message: str, *, field: str | None = None) -> None:
         self.code = code
         self.field = field
         super().__init__(f"{code}: {message}")

@@ -16,7 +16,7 @@ class CrossFieldError(ValueError):
     """A combination of keys is wrong: `field` is the dotted key to fix, relative to the
     model that raised it (its section is prefixed when the error is reported)."""
 
-    def __init__(self, field: str, message: str):
+    def __init__(self, field: str, message: str) -> None:
         self.field = field
         super().__init__(message)
 

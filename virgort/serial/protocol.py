@@ -293,7 +293,7 @@ def decode_fragment(fragment: bytes) -> Frame:
 class FrameEncoder:
     """Numbers outgoing frames: one sequence per sender, wrapping at 2^16."""
 
-    def __init__(self, first_seq: int = 0):
+    def __init__(self, first_seq: int = 0) -> None:
         self.seq = first_seq % SEQ_MOD
         self.frames = 0
 

@@ -75,7 +75,7 @@ class LawFieldModel:
     cube's fit), and two opposing point dipoles for a robot's own magnets. A cheap
     approximation of the charge model, chosen with `sim.field_model = "law"`."""
 
-    def __init__(self, cfg: VirgoConfig):
+    def __init__(self, cfg: VirgoConfig) -> None:
         self.k = cfg.detector.fit_k_ut_cm3 * UT * 1e-6  # T·m³
         self.n = cfg.detector.fit_n
         m = cfg.magnets
@@ -120,7 +120,7 @@ class MagneticsFieldModel:
     """The charge model from `virgort.magnetics` (image charges for steel obstacles),
     evaluated exactly at every call (tens of µs each)."""
 
-    def __init__(self, cfg: VirgoConfig):
+    def __init__(self, cfg: VirgoConfig) -> None:
         self.assembly = assembly.SensorAssembly.from_config(cfg.magnets)
         self._sensor = np.asarray(cfg.magnets.sensor_offset_m, dtype=float)
 
@@ -171,7 +171,7 @@ class TabulatedFieldModel:
     STEP_2D_M = 0.002
     _shared: ClassVar[dict[tuple[object, ...], _Table]] = {}
 
-    def __init__(self, exact: FieldModel, key: tuple[object, ...]):
+    def __init__(self, exact: FieldModel, key: tuple[object, ...]) -> None:
         self.exact = exact
         self._key = key
         self._residual = exact.self_residual()

@@ -39,7 +39,7 @@ class InProcessPlant:
     """
 
     def __init__(self, world: SimWorld, robot_id: str, clock: Clock, *,
-                 steps_world: bool = True):
+                 steps_world: bool = True) -> None:
         self.world = world
         self.robot_id = robot_id
         self.robot = world.robots[robot_id]

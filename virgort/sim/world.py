@@ -68,7 +68,7 @@ class SimWorld:
     def __init__(
         self, cfg: VirgoConfig, obstacles: Iterable[Obstacle] = (), seed: int | None = None,
         *, start: float = 0.0, field_model: FieldModel | None = None,
-    ):
+    ) -> None:
         self.cfg = cfg
         self.obstacles: list[Obstacle] = list(obstacles)
         self.seed = cfg.sim.seed if seed is None else seed
