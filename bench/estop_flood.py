@@ -81,7 +81,7 @@ def flood(hub: str, robot: str, rate_hz: float, seconds: float) -> dict[str, Any
 class Flooder:
     """The flooding client as a child process (see the module doc)."""
 
-    def __init__(self, fleet: Fleet, robot: str, rate_hz: float, seconds: float):
+    def __init__(self, fleet: Fleet, robot: str, rate_hz: float, seconds: float) -> None:
         import subprocess
 
         self.child = fleet.start("flood", [
@@ -113,7 +113,7 @@ class Flooder:
 class WheelWatch:
     """Every drive/wheels command of one robot, stamped on arrival (Zenoh's thread)."""
 
-    def __init__(self, session: zenoh.Session, robot: str):
+    def __init__(self, session: zenoh.Session, robot: str) -> None:
         self.cmds: list[tuple[float, float, float, str]] = []
         self._lock = threading.Lock()
         self._sub = session.declare_subscriber(RobotKeys(robot).wheels, self._on)

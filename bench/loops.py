@@ -30,7 +30,7 @@ STOP_REASONS = {"stop", "brake", "estop", "shutdown"}
 class WheelStream:
     """Collects each robot's drivetrain wake-up times from `drive/wheels` (Zenoh thread)."""
 
-    def __init__(self, session: Any):
+    def __init__(self, session: Any) -> None:
         self._lock = threading.Lock()
         self.t: dict[str, list[float]] = {}
         self.recording = False

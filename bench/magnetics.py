@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -17,7 +18,7 @@ from virgort.magnetics.assembly import SensorAssembly
 from virgort.magnetics.catalog import CATALOG
 
 
-def _best_of(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
+def _best_of(fn: Callable[[], object], repeat: int) -> float:
     best = math.inf
     for _ in range(repeat):
         t0 = time.perf_counter()

@@ -36,7 +36,7 @@ def cpu_seconds(pid: int) -> float:
 class Child:
     """One child process with its stderr in a temporary file."""
 
-    def __init__(self, name: str, argv: list[str], stdout: int | None = subprocess.DEVNULL):
+    def __init__(self, name: str, argv: list[str], stdout: int | None = subprocess.DEVNULL) -> None:
         self.name = name
         self._err = tempfile.NamedTemporaryFile(  # noqa: SIM115 - closed in close()
             prefix=f"bench-{name}-", suffix=".log", delete=False)

@@ -47,7 +47,7 @@ def percentiles(x_s: list[float]) -> dict[str, float | int]:
 class Emulator:
     """The plant side of one robot: samples out, wheel commands in (times on our clock)."""
 
-    def __init__(self, session: zenoh.Session, cfg: VirgoConfig, seed: int = 0):
+    def __init__(self, session: zenoh.Session, cfg: VirgoConfig, seed: int = 0) -> None:
         self.server = PlantServer(session, cfg.robot_id)
         self.detector = Detector(cfg.detector)  # the replica
         self.threshold = cfg.detector.threshold_ut * 1e-6

@@ -62,7 +62,7 @@ class Event:
 class _Schedule:
     """A fixed-rate emitter on the firmware clock."""
 
-    def __init__(self, hz: float, start: float):
+    def __init__(self, hz: float, start: float) -> None:
         self.period = 1.0 / hz
         self.next = start
 
@@ -77,7 +77,7 @@ class _Schedule:
 class FirmwareCore:
     """The firmware, minus its UART and timers."""
 
-    def __init__(self, cfg: VirgoConfig, robot: RobotModel, now: float):
+    def __init__(self, cfg: VirgoConfig, robot: RobotModel, now: float) -> None:
         self.cfg = cfg
         self.robot = robot
         self.events: list[Event] = []

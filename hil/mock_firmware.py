@@ -47,7 +47,7 @@ class PtyPort:
     symlink lives in a temp dir of its own, made at the first open and removed by
     `release()`."""
 
-    def __init__(self, link: str | None):
+    def __init__(self, link: str | None) -> None:
         self._tmpdir: str | None = None
         self._linked = False
         self.path = link or ""
@@ -97,7 +97,7 @@ class PtyPort:
 class DevicePort:
     """A port someone else made (a real UART, a socat pty): opened raw, non-blocking."""
 
-    def __init__(self, path: str):
+    def __init__(self, path: str) -> None:
         self.path = path
         self.fd: int | None = None
 
@@ -123,7 +123,7 @@ class TxLine:
     """The UART's transmit side: fault injection, latency, and the baud-rate budget."""
 
     def __init__(self, baud: int, rng: np.random.Generator, *, corrupt: float, drop: float,
-                 delay_s: float):
+                 delay_s: float) -> None:
         self.byte_s = BITS_PER_BYTE / baud
         self.rng = rng
         self.corrupt = corrupt
@@ -178,7 +178,7 @@ class RxLine:
     """The UART's receive side: frames from the host, whole (up to their 0x00), each
     dropped or hit by a one-bit error with the given probabilities before the decoder."""
 
-    def __init__(self, rng: np.random.Generator, *, corrupt: float, drop: float):
+    def __init__(self, rng: np.random.Generator, *, corrupt: float, drop: float) -> None:
         self.rng = rng
         self.corrupt = corrupt
         self.drop = drop
@@ -211,7 +211,7 @@ def emit(event: str, **data: Any) -> None:
 
 
 class MockFirmware:
-    def __init__(self, cfg: VirgoConfig, args: argparse.Namespace):
+    def __init__(self, cfg: VirgoConfig, args: argparse.Namespace) -> None:
         self.args = args
         self.port: PtyPort | DevicePort = (
             DevicePort(args.port) if args.port else PtyPort(args.link)

@@ -26,7 +26,7 @@ class WorldRobot:
     whatever `dt` the caller uses; every other robot stands where the scenario put it.
     """
 
-    def __init__(self, world: SimWorld, robot_id: str):
+    def __init__(self, world: SimWorld, robot_id: str) -> None:
         self.world = world
         self.robot_id = robot_id
         self.r: SimRobot = world.robots[robot_id]
