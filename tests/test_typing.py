@@ -4,16 +4,14 @@ flag of `mypy --strict` (`strict = true` itself is global-only)."""
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 import tomllib
 import zipfile
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT
 
 # The per-module flags `mypy --strict` turns on (warn_redundant_casts and
 # warn_unused_configs are global-only and sit in [tool.mypy]).
@@ -23,12 +21,12 @@ STRICT_FLAGS = (
     "disallow_untyped_decorators", "warn_unused_ignores", "warn_return_any",
     "no_implicit_reexport", "strict_equality", "extra_checks",
 )
-# The modules that must stay strict (issue 11, M6): the sans-IO codecs, the magnetics
-# and the simulated plant's pure parts.
+# The modules that must stay strict (issue 11, M6): the sans-IO codecs, the magnetics,
+# the configuration and the whole simulated plant (scenarios included).
 STRICT_MODULES = (
     "virgort.units", "virgort.magnetics.*", "virgort.serial.protocol",
-    "virgort.transport.codec", "virgort.sim.geometry", "virgort.sim.field",
-    "virgort.sim.ball", "virgort.sim.contacts", "virgort.sim.robot", "virgort.sim.world",
+    "virgort.transport.codec", "virgort.config", "virgort.config.*", "virgort.sim",
+    "virgort.sim.*",
 )
 
 
@@ -70,14 +68,7 @@ def test_plain_mypy_from_the_root_is_clean() -> None:
 
 
 @pytest.mark.slow
-def test_wheel_ships_py_typed(tmp_path: Path) -> None:
+def test_wheel_ships_py_typed(built_wheel) -> None:
     """`pip wheel .` puts `virgort/py.typed` into the wheel."""
-    src = tmp_path / "src"
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
-        "build", "*.egg-info", ".git", ".*cache", ".hypothesis", ".ci-venv", "__pycache__"))
-    out = tmp_path / "dist"
-    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
-                        str(out), str(src)], capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
-    (wheel,) = out.glob("virgort-*.whl")
+    wheel = built_wheel.wheel
     assert "virgort/py.typed" in zipfile.ZipFile(wheel).namelist()
