@@ -235,8 +235,10 @@ def _shortfall(x: float, y: float, p_i: tuple[float, float], goal: tuple[float, 
     for c in (current, *earlier):
         need = min(CLEARANCE, math.hypot(c[0] - x, c[1] - y))
         worst = max(worst, need - _seg_dist(x, y, *p_i, *c))
-    for c in earlier if onward is not None else ():
-        worst = max(worst, CLEARANCE - _seg_dist(*p_i, *onward, *c))  # type: ignore[misc]
+    if onward is not None:
+        ox, oy = onward
+        for c in earlier:
+            worst = max(worst, CLEARANCE - _seg_dist(p_i[0], p_i[1], ox, oy, c[0], c[1]))
     return worst
 
 
