@@ -179,7 +179,7 @@ def make_case(family: str, noise: float, speed: float, index: int) -> Scenario:
 
 
 def run_case(spec: tuple[str, float, float, int]) -> dict[str, Any]:
-    from virgort.cli.harness import run_scenario, scenario_config
+    from virgort.harness import run_scenario, scenario_config
 
     family, noise, speed, index = spec
     scen = make_case(family, noise, speed, index)
@@ -254,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     # Import the whole runtime before the pool forks: every worker then runs the code
     # as it was at the start, even if the tree changes during a long run.
-    import virgort.cli.harness  # noqa: F401
+    import virgort.harness  # noqa: F401
 
     fams = args.family or list(FAMILIES)
     todo = specs(fams, args.runs, args.start)

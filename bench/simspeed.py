@@ -1,6 +1,6 @@
 """Simulation speed: real-time factor on the virtual clock, runtime + plant and plant alone.
 
-Runtime + plant is `virgort.cli.harness.load_and_run` (what `virgort scenario` runs);
+Runtime + plant is `virgort.harness.load_and_run` (what `virgort scenario` runs);
 the plant alone is `run_world` on `run_virtual` with constant wheel commands, the limit
 the runtime's four tasks are measured against. Scenarios: the paper's two and a
 10-robot one written here (parallel lanes, a box in every other lane).
@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from virgort.cli.harness import load_and_run, scenario_config, shipped_scenario
+from virgort.harness import load_and_run, scenario_config, shipped_scenario
 from virgort.runtime.clock import LoopClock, run_virtual
 from virgort.sim.plant import run_world
 from virgort.sim.scenario import load_scenario

@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from virgort.cli.harness import run_scenario, scenario_config
 from virgort.config import DetectorConfig
 from virgort.detector import Detector
+from virgort.harness import run_scenario, scenario_config
 from virgort.messages import MagSample
 from virgort.sim.scenario import Scenario
 

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from virgort.cli.harness import scenario_config
 from virgort.config import VirgoConfig, load_config
+from virgort.harness import scenario_config
 from virgort.sim.scenario import (
     load_scenario,
     parse_scenario,

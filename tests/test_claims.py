@@ -400,7 +400,7 @@ def _sector_batch(sector_deg: float) -> list:
     `sector_deg`: the same boxes for both sectors."""
     import numpy as np
 
-    from virgort.cli.harness import run_scenario, scenario_config
+    from virgort.harness import run_scenario, scenario_config
     from virgort.sim.scenario import load_scenario, randomize
 
     base = load_scenario(ROOT / "config" / "scenarios" / "paper_right.toml")

@@ -525,16 +525,6 @@ def _describe(err: ValidationError, source: str) -> ConfigError:
     return ConfigError(msg, source=source, field=field)
 
 
-def bare_message(exc: ConfigError) -> str:
-    """The message of `exc` without its `source: field: ` prefix (to re-source it)."""
-    text = str(exc)
-    if exc.source:
-        text = text.removeprefix(f"{exc.source}: ")
-    if exc.field:
-        text = text.removeprefix(f"{exc.field}: ")
-    return text
-
-
 def strict_json(data: Any, path: str = "") -> str:
     """`data` as JSON text for strict validation. TOML values JSON has no type for
     (dates, times) are refused here, naming the dotted key."""
@@ -613,8 +603,7 @@ def build_config(data: dict[str, Any], *, source: str = "config") -> VirgoConfig
     try:
         text = strict_json(data)
     except ConfigError as exc:
-        raise ConfigError(str(exc).removeprefix(f"{exc.field}: "), source=source,
-                          field=exc.field) from exc
+        raise ConfigError(exc.message, source=source, field=exc.field) from exc
     try:
         cfg = VirgoConfig.model_validate_json(text, strict=True)
     except ValidationError as exc:

@@ -15,18 +15,18 @@ class VirgortError(Exception):
 class ConfigError(VirgortError):
     """A config or scenario file (or a --set override) is invalid.
 
-    `source` names the file or override, `field` the dotted key that was wrong.
+    `message` says what is wrong, `source` names the file or override, `field` the
+    dotted key; `str()` is `source: field: message` (the parts that are given).
     """
 
     def __init__(self, message: str, *, source: str | None = None, field: str | None = None):
+        self.message = message
         self.source = source
         self.field = field
-        prefix = ""
-        if source:
-            prefix += f"{source}: "
-        if field:
-            prefix += f"{field}: "
-        super().__init__(prefix + message)
+        super().__init__(message)
+
+    def __str__(self) -> str:
+        return "".join(f"{p}: " for p in (self.source, self.field) if p) + self.message
 
 
 class ScenarioError(ConfigError):
@@ -45,34 +45,43 @@ class PeerGone(ChannelError):
     """The other end of the channel was closed; nothing more will arrive."""
 
 
-class SafetyStop(VirgortError):
-    """The runtime stopped the robot on purpose; `reason` says why."""
-
-    def __init__(self, reason: str):
-        self.reason = reason
-        super().__init__(reason)
-
-
-class TumbleError(VirgortError):
-    """The simulated ball tumbled (abrupt deceleration above the stability speed)."""
-
-
 class TransportError(VirgortError):
     """A Zenoh or serial transport failed."""
 
 
 class FrameError(TransportError):
-    """A serial frame could not be decoded (framing, CRC, version, length, type)."""
+    """A serial frame could not be decoded, or a value cannot be encoded into one."""
 
     def __init__(self, message: str, *, kind: str):
-        self.kind = kind  # "framing" | "crc" | "version" | "length" | "type"
+        # "framing" | "crc" | "version" | "length" | "type" (decoding), "range" (encoding
+        # a value that is not finite)
+        self.kind = kind
         super().__init__(message)
 
 
 class CommandError(VirgortError):
-    """A remote command was rejected; `code` is machine-readable, e.g. 'bad_request'."""
+    """A remote command was rejected; `code` is machine-readable, e.g. 'bad_request'.
+
+    `message` and `field` are the reply's `error.message` and `error.field`; `str()` is
+    `code: message`.
+    """
 
     def __init__(self, code: str, message: str, *, field: str | None = None):
         self.code = code
+        self.message = message
         self.field = field
-        super().__init__(f"{code}: {message}")
+        super().__init__(code, message)
+
+    def __str__(self) -> str:
+        return f"{self.code}: {self.message}"
+
+
+class UsageError(VirgortError):
+    """The command line asks for something that cannot be done (a flag, a verb, a robot
+    id given twice); `field` names the flag or argument. `str()` is the message alone:
+    the CLI prints `virgort PROG: error: MESSAGE` and exits 2."""
+
+    def __init__(self, message: str, *, field: str | None = None):
+        self.message = message
+        self.field = field
+        super().__init__(message)

@@ -2,7 +2,7 @@
 
 Wires `SerialLink` + `SerialBridge` to a `PlantServer` on a session opened with the
 common Zenoh flags. SIGINT, SIGTERM, SIGHUP (every catchable terminating signal, see
-`virgort.cli.net.STOP_SIGNALS`) send zero wheels, then exit 0.
+`virgort.daemon.STOP_SIGNALS`) send zero wheels, then exit 0.
 """
 
 from __future__ import annotations
@@ -14,17 +14,19 @@ import logging
 import sys
 
 from virgort.cli.common import EXIT_OK, EXIT_USAGE, config_from_args, ranged
-from virgort.cli.net import STOP_SIGNALS
-from virgort.config import with_overrides
+from virgort.config import VirgoConfig, ZenohConfig, with_overrides
+from virgort.daemon import install_stop_signals, serve
 from virgort.errors import TransportError
-from virgort.serial.link import BAUD_MAX, BAUD_MIN
+from virgort.runtime.clock import run_real
+from virgort.serial.bridge import SerialBridge
+from virgort.serial.link import BAUD_MAX, BAUD_MIN, SerialLink
+from virgort.transport.plant_server import PlantServer
+from virgort.transport.session import add_session_args, open_session, zenoh_config_from_args
 
 log = logging.getLogger(__name__)
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
-    from virgort.transport.session import add_session_args
-
     p = sub.add_parser("bridge", parents=parents, help="serial robot ↔ Zenoh bridge",
                        description=__doc__)
     p.add_argument("--robot", metavar="ID", help="robot id (default: config robot_id)")
@@ -41,45 +43,41 @@ def _say(msg: str) -> None:
     sys.stderr.flush()
 
 
-async def _serve(cfg, robot_id: str, port: str, baud: int, zc) -> int:
-    from virgort.serial.bridge import SerialBridge
-    from virgort.serial.link import SerialLink
-    from virgort.transport.plant_server import PlantServer
-    from virgort.transport.session import open_session
-
-    loop = asyncio.get_running_loop()
+async def _serve(cfg: VirgoConfig, robot_id: str, port: str, baud: int,
+                 zc: ZenohConfig) -> int:
     stop = asyncio.Event()
-    for sig in STOP_SIGNALS:  # SIGHUP and the rest too: zero wheels, exit 0
-        loop.add_signal_handler(sig, stop.set)
+    install_stop_signals(stop)  # SIGHUP and the rest too: zero wheels, exit 0
     session = await asyncio.to_thread(open_session, zc)
-    with session, PlantServer(session, robot_id) as server:
-        def on_state(up: bool) -> None:
-            if up:
-                _say(f"serial {port} open")
-            elif not stop.is_set():
-                _say(f"serial {port} closed; reopening every {cfg.serial.reconnect_s:g} s")
 
-        link = SerialLink(port, baud, reconnect_s=cfg.serial.reconnect_s, on_state=on_state)
+    def on_state(up: bool) -> None:
+        if up:
+            _say(f"serial {port} open")
+        elif not stop.is_set():
+            _say(f"serial {port} closed; reopening every {cfg.serial.reconnect_s:g} s")
+
+    async with contextlib.AsyncExitStack() as stack:  # closed in reverse: link, server, session
+        stack.enter_context(session)
+        server = stack.enter_context(PlantServer(session, robot_id))
+        link = await stack.enter_async_context(
+            SerialLink(port, baud, reconnect_s=cfg.serial.reconnect_s, on_state=on_state))
         bridge = SerialBridge(cfg, link, server)
-        server.on_wheels(bridge.on_wheels, loop=loop)
-        task = asyncio.create_task(bridge.run(), name="bridge")
+        server.on_wheels(bridge.on_wheels, loop=asyncio.get_running_loop())
+
+        async def run_bridge() -> None:
+            try:
+                await bridge.run()
+            except Exception as exc:
+                raise TransportError(f"bridge failed: {exc}") from exc
+
         _say(f"robot {robot_id} up, serial {port} at {baud} baud")
-        waiter = asyncio.create_task(stop.wait(), name="stop-signal")
-        done, _ = await asyncio.wait({task, waiter}, return_when=asyncio.FIRST_COMPLETED)
-        await bridge.stop_wheels()
-        waiter.cancel()
-        task.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await task
-        if task in done and task.exception() is not None:
-            raise TransportError(f"bridge failed: {task.exception()}")
+        # On every way out, a stop or a failure, the robot is sent zero wheels first.
+        await serve({"bridge": run_bridge()}, name="bridge", stop=stop,
+                    on_stop=bridge.stop_wheels)
     log.info("bridge stopped; counters %s", link.counters())
     return EXIT_OK
 
 
 def run(args: argparse.Namespace) -> int:
-    from virgort.transport.session import zenoh_config_from_args
-
     cfg = config_from_args(args)
     port = args.serial or cfg.serial.port
     if not port:
@@ -91,4 +89,4 @@ def run(args: argparse.Namespace) -> int:
     baud = args.baud or cfg.serial.baud
     robot_id = cfg.robot_id
     zc = zenoh_config_from_args(cfg.zenoh, args)
-    return asyncio.run(_serve(cfg, robot_id, port, baud, zc))
+    return run_real(_serve(cfg, robot_id, port, baud, zc))

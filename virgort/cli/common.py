@@ -10,7 +10,9 @@ import sys
 from collections.abc import Callable
 from typing import Any, NoReturn
 
-from virgort.config import VirgoConfig, load_config
+from virgort.config import VirgoConfig, load_config, with_overrides
+from virgort.errors import UsageError
+from virgort.transport.keys import check_robot_id
 
 EXIT_OK = 0
 EXIT_FAIL = 1
@@ -94,6 +96,26 @@ def setup_logging(level: str) -> None:
 
 def config_from_args(args: argparse.Namespace) -> VirgoConfig:
     return load_config(args.config, args.overrides)
+
+
+def robot_cfg(args: argparse.Namespace, robot: str | None) -> VirgoConfig:
+    """The config from `args` for robot `robot` (None: the config's own robot_id)."""
+    cfg = config_from_args(args)
+    if robot is not None:  # an empty id is an error, not the default robot
+        try:
+            check_robot_id(robot)
+        except ValueError as exc:
+            raise UsageError(f"--robot (robot_id): {exc}", field="robot") from exc
+        cfg = with_overrides(cfg, {"robot_id": robot})
+    return cfg
+
+
+def refuse_duplicates(ids: list[str]) -> None:
+    """One process must not serve a robot twice (checked after every override)."""
+    twice = sorted({r for r in ids if ids.count(r) > 1})
+    if twice:
+        raise UsageError(f"robot id {', '.join(twice)} given twice "
+                         f"(robots: {', '.join(ids)})", field="robot")
 
 
 def print_json(obj: Any) -> None:

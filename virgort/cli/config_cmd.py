@@ -46,7 +46,7 @@ def _check(args: argparse.Namespace) -> int:
     try:
         data = read_toml(args.file)
         if any(k in data for k in SCENARIO_TABLES):
-            from virgort.cli.harness import scenario_config, split_overrides
+            from virgort.harness import scenario_config, split_overrides
             from virgort.sim.scenario import load_scenario
 
             base = load_config(args.config)

@@ -62,7 +62,7 @@ def _magnets(args: argparse.Namespace, default: list[str]) -> list[MagnetSpec]:
         try:
             out.append(get_magnet(n, cat))
         except ConfigError as exc:
-            raise ConfigError(str(exc).removeprefix("magnet: "), source="--magnet") from exc
+            raise ConfigError(exc.message, source="--magnet") from exc
     return out
 
 

@@ -19,7 +19,10 @@ SUBCOMMAND_MODULES = [
     "virgort.cli.config_cmd",
     "virgort.cli.design",
     "virgort.cli.scenario",
-    "virgort.cli.net",
+    "virgort.cli.sim",
+    "virgort.cli.run",
+    "virgort.cli.cmd",
+    "virgort.cli.router",
     "virgort.cli.bridge",
 ]
 
@@ -34,13 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     parents = [common_parser()]
     for name in SUBCOMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:  # not written yet in this tree
-                continue
-            raise
-        module.register(sub, parents)
+        importlib.import_module(name).register(sub, parents)
     return parser
 
 

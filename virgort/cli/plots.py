@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from matplotlib.artist import Artist
 
-    from virgort.cli.harness import ScenarioResult
+    from virgort.harness import ScenarioResult
 
 
 def check_plot_path(path: str | Path, option: str = "--plot") -> None:

@@ -14,7 +14,9 @@ from typing import Any
 import numpy as np
 
 from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, print_json, progress, ranged
-from virgort.cli.harness import (
+from virgort.config import VirgoConfig, load_config
+from virgort.errors import ConfigError
+from virgort.harness import (
     ScenarioResult,
     load_and_run,
     run_scenario,
@@ -22,8 +24,6 @@ from virgort.cli.harness import (
     shipped_scenario,
     split_overrides,
 )
-from virgort.config import VirgoConfig, load_config
-from virgort.errors import ConfigError
 from virgort.sim.scenario import Scenario, load_scenario, randomize, reproducible_toml
 
 MAX_JOBS = 256  # worker processes; more is a typo, not a machine

@@ -255,6 +255,13 @@ class SerialLink:
                 self.decoder.restart_sequence()
             self.on_frame(frame)
 
+    async def __aenter__(self) -> SerialLink:
+        return self
+
+    async def __aexit__(self, *exc_info: object) -> None:
+        """Close the port if it is still open (`run()` closes it when cancelled)."""
+        await self._drop(None)
+
     async def flush(self, timeout: float = 0.5) -> None:
         """Wait until the writer thread has handed every queued frame to the port."""
         deadline = time.monotonic() + timeout

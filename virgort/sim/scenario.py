@@ -18,7 +18,6 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from virgort.config import (
     VirgoConfig,
-    bare_message,
     describe_error,
     read_toml,
     strict_json,
@@ -146,14 +145,14 @@ class Scenario(_Model):
         except ConfigError as exc:
             own = {"controller.cruise_speed_mps": ("robots.0" if self.robots else "robot")
                    + ".cruise_speed_mps"}
-            raise ScenarioError(bare_message(exc), source=source,
+            raise ScenarioError(exc.message, source=source,
                                 field=own.get(exc.field or "", exc.field)) from exc
         if not self.overrides:
             return cfg
         try:
             return with_overrides(cfg, _nest(self.overrides))
         except ConfigError as exc:
-            raise ScenarioError(bare_message(exc), source=source,
+            raise ScenarioError(exc.message, source=source,
                                 field=f"set.{exc.field}" if exc.field else "set") from exc
 
     def check_layout(self, cfg: VirgoConfig, *, source: str | None = None) -> None:
@@ -181,7 +180,7 @@ class Scenario(_Model):
                     with_overrides(cfg, {"controller": {"cruise_speed_mps":
                                                         plan.cruise_speed_mps}})
                 except ConfigError as exc:
-                    raise ScenarioError(bare_message(exc), source=src,
+                    raise ScenarioError(exc.message, source=src,
                                         field=f"{where}.cruise_speed_mps") from exc
             self._clear(plan.x_m, plan.y_m, r, src, where, "the start", "")
             wpre = f"robots.{i}.waypoints" if multi else "waypoints"
@@ -274,7 +273,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
     try:
         scen = Scenario.model_validate_json(strict_json(data), strict=True)
     except ConfigError as exc:
-        raise ScenarioError(bare_message(exc), source=source, field=exc.field) from exc
+        raise ScenarioError(exc.message, source=source, field=exc.field) from exc
     except ValidationError as exc:
         msg, field = _describe(exc)
         raise ScenarioError(msg, source=source, field=field) from exc
@@ -290,12 +289,12 @@ def load_scenario(path: str | Path, base: VirgoConfig | None = None) -> Scenario
     try:
         data = read_toml(p)
     except ConfigError as exc:
-        raise ScenarioError(bare_message(exc), source=str(p)) from exc
+        raise ScenarioError(exc.message, source=str(p)) from exc
     scen = parse_scenario(data, source=str(p))
     try:
         cfg = scen.config(base or VirgoConfig())
     except ScenarioError as exc:
-        raise ScenarioError(bare_message(exc), source=str(p), field=exc.field) from exc
+        raise ScenarioError(exc.message, source=str(p), field=exc.field) from exc
     scen.check_layout(cfg, source=str(p))
     return scen
 

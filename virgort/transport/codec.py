@@ -26,8 +26,12 @@ class DecodeError(TransportError):
     """A payload was not a valid encoding of the expected message; `field` names what."""
 
     def __init__(self, message: str, *, field: str | None = None):
+        self.message = message
         self.field = field
-        super().__init__(f"{field}: {message}" if field else message)
+        super().__init__(message)
+
+    def __str__(self) -> str:
+        return f"{self.field}: {self.message}" if self.field else self.message
 
 
 def dumps(obj: Any) -> bytes:
@@ -36,6 +40,20 @@ def dumps(obj: Any) -> bytes:
         return json.dumps(obj, separators=(",", ":"), ensure_ascii=False, allow_nan=False).encode()
     except (TypeError, ValueError) as exc:
         raise TransportError(f"cannot encode payload: {exc}") from exc
+
+
+def jsonable(obj: Any) -> Any:
+    """`obj` with non-finite floats as None and tuples as lists, so it is valid JSON."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    return str(obj)
+
 
 
 def _reject_constant(name: str) -> Any:

@@ -16,7 +16,6 @@ import asyncio
 import contextlib
 import json
 import logging
-import math
 import threading
 import time
 from collections import deque
@@ -29,7 +28,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from virgort.config import CommandsConfig
 from virgort.errors import CommandError, ConfigError, VirgortError
 from virgort.transport import codec
+from virgort.transport.codec import jsonable
 from virgort.transport.keys import VERBS, RobotKeys, verb_of
+from virgort.transport.publisher import RuntimePublisher as RuntimePublisher  # moved there
 
 log = logging.getLogger(__name__)
 
@@ -141,19 +142,6 @@ def parse_request(verb: str, payload: bytes, cfg: CommandsConfig) -> _Req:
 
 # ---------------------------------------------------------------------------
 # Replies
-
-
-def jsonable(obj: Any) -> Any:
-    """`obj` with non-finite floats as None and tuples as lists, so it is valid JSON."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if obj is None or isinstance(obj, (bool, int, str)):
-        return obj
-    return str(obj)
 
 
 def ok_reply(data: Any = None) -> bytes:
@@ -268,7 +256,7 @@ class CommandServer:
 
     def _reject(self, query: zenoh.Query, exc: CommandError) -> None:
         self._count("rejected")
-        self._answer(query, error_reply(exc.code, str(exc).split(": ", 1)[-1], exc.field))
+        self._answer(query, error_reply(exc.code, exc.message, exc.field))
 
     def _on_priority(self, query: zenoh.Query, verb: str) -> None:
         """A stop (Zenoh's thread): no bucket, no cap; queued ahead of ordinary work."""
@@ -319,7 +307,7 @@ class CommandServer:
             return ok_reply(data)
         except CommandError as exc:
             self._count("rejected")
-            return error_reply(exc.code, str(exc).split(": ", 1)[-1], exc.field)
+            return error_reply(exc.code, exc.message, exc.field)
         except ConfigError as exc:
             self._count("rejected")
             return error_reply("bad_request", str(exc), exc.field)
@@ -364,58 +352,15 @@ class CommandServer:
         with contextlib.suppress(zenoh.ZError):
             self._queryable.undeclare()
 
+    async def __aenter__(self) -> CommandServer:
+        return self
+
+    async def __aexit__(self, *exc_info: object) -> None:
+        self.close()
+
 
 def _estopped(target: CommandTarget) -> bool:
     return bool(target.status().get("estop"))
-
-
-# ---------------------------------------------------------------------------
-# Status and events publication
-
-
-class RuntimePublisher:
-    """Publishes runtime/status at a fixed rate and each runtime event as it happens."""
-
-    def __init__(self, session: zenoh.Session, robot_id: str, target: CommandTarget,
-                 loop: asyncio.AbstractEventLoop):
-        self.keys = RobotKeys(robot_id)
-        self._target = target
-        self._loop = loop
-        self._status_seq = 0
-        self._event_seq = 0
-        self._pub_status = session.declare_publisher(self.keys.runtime_status)
-        self._pub_events = session.declare_publisher(self.keys.events)
-
-    def publish_event(self, event: dict) -> None:
-        """Publish one event (callable from the loop; events are rare and small)."""
-        self._event_seq += 1
-        kind = str(event.get("kind") or event.get("type") or "event")
-        try:
-            self._pub_events.put(codec.encode_event(time.monotonic(), self._event_seq, kind,
-                                                    jsonable(event)))
-        except (zenoh.ZError, VirgortError) as exc:
-            log.warning("event not published: %s", exc)
-
-    def publish_status(self) -> None:
-        self._status_seq += 1
-        body = jsonable(self._target.status())
-        try:
-            self._pub_status.put(codec.encode_record(time.monotonic(), self._status_seq, body))
-        except (zenoh.ZError, VirgortError) as exc:
-            log.warning("status not published: %s", exc)
-
-    async def run(self, hz: float) -> None:
-        period = 1.0 / hz
-        next_t = time.monotonic()
-        while True:
-            self.publish_status()
-            next_t += period
-            await asyncio.sleep(max(0.0, next_t - time.monotonic()))
-
-    def close(self) -> None:
-        for p in (self._pub_status, self._pub_events):
-            with contextlib.suppress(zenoh.ZError):
-                p.undeclare()
 
 
 def parse_reply(payload: bytes) -> dict:

@@ -168,3 +168,9 @@ class ZenohPlant:
         for e in (self._token, self._runtime_sub, self._pub_wheels):
             with contextlib.suppress(zenoh.ZError):
                 e.undeclare()
+
+    async def __aenter__(self) -> ZenohPlant:
+        return self
+
+    async def __aexit__(self, *exc_info: object) -> None:
+        self.close()
