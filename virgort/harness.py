@@ -183,14 +183,13 @@ def run_scenario(
 ) -> ScenarioResult:
     """Run `scen` to its end (every mission over, or `sim.duration_s`) and report."""
     wall0 = time.perf_counter()
-    world_box: dict[str, SimWorld] = {}
 
-    async def main() -> tuple[float, list[Runtime]]:
+    async def main() -> tuple[float, SimWorld, list[tuple[str, Runtime]]]:
         clock = LoopClock()
         world = scen.build_world(cfg)
-        world_box["w"] = world
         plans = scen.plans(cfg.robot_id)
         runtimes: list[Runtime] = []
+        ids: list[str] = []
         for plan in plans:
             rcfg = cfg
             if plan.cruise_speed_mps is not None and len(plans) > 1:
@@ -200,6 +199,7 @@ def run_scenario(
             rt = Runtime(rcfg, plant, clock)
             rt.set_waypoints([(w.x_m, w.y_m) for w in plan.waypoints])
             runtimes.append(rt)
+            ids.append(plan.id)
         t0 = clock.now()
         duration = scen.sim.duration_s
         async with asyncio.TaskGroup() as tg:
@@ -224,15 +224,13 @@ def run_scenario(
             for t in tasks:
                 await t
             sim_task.cancel()
-        return clock.now() - t0, runtimes
+        return clock.now() - t0, world, list(zip(ids, runtimes, strict=True))
 
-    sim_time, runtimes = run_virtual(main())
+    sim_time, world, runtimes = run_virtual(main())
     wall = time.perf_counter() - wall0
-    world = world_box["w"]
     plans = {p.id: p for p in scen.plans(cfg.robot_id)}
     outcomes = []
-    for rt in runtimes:
-        rid = rt.plant.robot_id  # type: ignore[attr-defined]
+    for rid, rt in runtimes:
         robot = world.robots[rid]
         plan = plans[rid]
         clearance = robot.min_clearance_m

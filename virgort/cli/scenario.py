@@ -24,7 +24,8 @@ from virgort.harness import (
     shipped_scenario,
     split_overrides,
 )
-from virgort.sim.scenario import Scenario, load_scenario, randomize, reproducible_toml
+from virgort.sim.randomize import randomize
+from virgort.sim.scenario import Scenario, load_scenario, reproducible_toml
 
 MAX_JOBS = 256  # worker processes; more is a typo, not a machine
 
