@@ -158,3 +158,16 @@ def test_parts_are_named_after_the_daemon() -> None:
 
     asyncio.run(serve({"world": me()}, name="sim", signals=()))
     assert names == ["sim:world"]
+
+
+def test_the_part_error_keeps_its_own_cause() -> None:
+    """The bridge raises `TransportError(...) from exc`: the cause survives the unwrap."""
+    async def fails() -> None:
+        try:
+            raise OSError("pty closed")
+        except OSError as exc:
+            raise TransportError("bridge failed: pty closed") from exc
+
+    with pytest.raises(TransportError) as info:
+        asyncio.run(serve({"bridge": fails()}, name="t", signals=()))
+    assert isinstance(info.value.__cause__, OSError)

@@ -8,8 +8,9 @@ import pickle
 
 import pytest
 
+from tests.test_commands import Rig
 from virgort import errors
-from virgort.config import build_config
+from virgort.config import CommandsConfig, build_config
 from virgort.errors import CommandError, ConfigError, ScenarioError, UsageError
 from virgort.transport.codec import DecodeError, decode_mag, loads
 from virgort.transport.commands import error_reply, parse_reply
@@ -79,3 +80,20 @@ def test_a_command_reply_carries_the_bare_message() -> None:
 def test_no_unused_error_types() -> None:
     """`SafetyStop` and `TumbleError` were never raised; they are gone."""
     assert not hasattr(errors, "SafetyStop") and not hasattr(errors, "TumbleError")
+
+
+@pytest.mark.zenoh
+def test_a_command_server_reply_message_has_no_code_prefix() -> None:
+    """Both reply paths over a real loopback session: a request refused on Zenoh's
+    thread (bad bounds) and one refused on the loop (motion while e-stopped). The
+    message is `exc.message`, with no `code:` in front (the code is its own field)."""
+    rig = Rig(CommandsConfig(rate_limit_hz=1e6, burst=1_000_000, bounds_m=1.0))
+    try:
+        bad = rig.call("goto", {"x_m": 5.0, "y_m": 0.0})["error"]
+        assert bad == {"code": "bad_request", "field": "x_m", "message": "outside ±1.0 m"}
+        assert rig.call("estop")["ok"] is True
+        held = rig.call("goto", {"x_m": 0.1, "y_m": 0.0})["error"]
+        assert held == {"code": "estopped", "field": None,
+                        "message": "emergency stop is latched; send reset first"}
+    finally:
+        rig.close()

@@ -102,7 +102,7 @@ async def serve(
         await finish()  # a part failed: the wheels still end stopped
         errors = group.exceptions
         if len(errors) == 1 and isinstance(errors[0], Exception):
-            raise errors[0] from None
+            raise errors[0]  # noqa: B904  (its own __cause__ is kept)
         raise
     finally:
         if not finish.finished:
