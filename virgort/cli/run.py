@@ -81,11 +81,12 @@ async def serve_robot(session: zenoh.Session, cfg: VirgoConfig, stop: asyncio.Ev
     async with contextlib.AsyncExitStack() as stack:  # closed in reverse: server, pub, plant
         plant = await stack.enter_async_context(
             ZenohPlant(session, rid, on_link_change=on_link))
-        runtime = Runtime(cfg, plant, MonotonicClock())
+        clock = MonotonicClock()
+        runtime = Runtime(cfg, plant, clock)
         runtimes.append(runtime)
         if stop.is_set():  # stopped while this robot was being set up
             runtime.shutdown()
-        pub = await stack.enter_async_context(RuntimePublisher(session, rid, runtime))
+        pub = await stack.enter_async_context(RuntimePublisher(session, rid, runtime, clock))
         runtime.add_event_listener(pub.publish_event)
         await stack.enter_async_context(
             CommandServer(session, rid, runtime, cfg.commands, loop))

@@ -12,7 +12,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import time
 from collections.abc import AsyncIterator, Mapping
 from types import TracebackType
 from typing import Any, Protocol
@@ -20,6 +19,7 @@ from typing import Any, Protocol
 import zenoh
 
 from virgort.errors import VirgortError
+from virgort.runtime.clock import Clock, MonotonicClock
 from virgort.transport import codec
 from virgort.transport.keys import RobotKeys
 
@@ -33,11 +33,15 @@ class StatusSource(Protocol):
 
 
 class RuntimePublisher:
-    """Publishes runtime/status at a fixed rate and each runtime event as it happens."""
+    """Publishes runtime/status at a fixed rate and each runtime event as it happens.
+    Stamps (`t`) and pacing come from `clock` (default: real monotonic time), so it runs
+    on the virtual loop too."""
 
-    def __init__(self, session: zenoh.Session, robot_id: str, target: StatusSource):
+    def __init__(self, session: zenoh.Session, robot_id: str, target: StatusSource,
+                 clock: Clock | None = None):
         self.keys = RobotKeys(robot_id)
         self._target = target
+        self._clock: Clock = MonotonicClock() if clock is None else clock
         self._status_seq = 0
         self._event_seq = 0
         self._pub_status = session.declare_publisher(self.keys.runtime_status)
@@ -48,7 +52,7 @@ class RuntimePublisher:
         self._event_seq += 1
         kind = str(event.get("kind") or event.get("type") or "event")
         try:
-            self._pub_events.put(codec.encode_event(time.monotonic(), self._event_seq, kind,
+            self._pub_events.put(codec.encode_event(self._clock.now(), self._event_seq, kind,
                                                     codec.jsonable(event)))
         except (zenoh.ZError, VirgortError) as exc:
             log.warning("event not published: %s", exc)
@@ -57,18 +61,18 @@ class RuntimePublisher:
         self._status_seq += 1
         body = codec.jsonable(self._target.status())
         try:
-            self._pub_status.put(codec.encode_record(time.monotonic(), self._status_seq, body))
+            self._pub_status.put(codec.encode_record(self._clock.now(), self._status_seq, body))
         except (zenoh.ZError, VirgortError) as exc:
             log.warning("status not published: %s", exc)
 
     async def run(self, hz: float) -> None:
         """Publish the status `hz` times a second, on a fixed grid, until cancelled."""
         period = 1.0 / hz
-        next_t = time.monotonic()
+        next_t = self._clock.now()
         while True:
             self.publish_status()
             next_t += period
-            await asyncio.sleep(max(0.0, next_t - time.monotonic()))
+            await self._clock.sleep_until(next_t)
 
     @contextlib.asynccontextmanager
     async def publishing(self, hz: float) -> AsyncIterator[None]:
