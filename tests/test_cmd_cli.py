@@ -145,7 +145,7 @@ def test_goto_reply_names_mission_and_wait_idle_waits_for_it(robot):
 
 def test_status_right_after_goto_shows_the_new_mission(robot):
     """A13 through a Python client: no CLI start-up to hide a stale "reached"."""
-    from virgort.cli.net import _call_retrying, _wait_idle
+    from virgort.cli.cmd import _call_retrying, _wait_idle
 
     def call(verb, body=None):
         # Asked again while nobody answers: a fresh session's routes are still forming.

@@ -38,7 +38,7 @@ def procs():
 
 
 def _status(p) -> dict:
-    from virgort.cli.net import _call_retrying  # asks again while routes are forming
+    from virgort.cli.cmd import _call_retrying  # asks again while routes are forming
 
     with p.session() as s:
         return client.data_or_raise(_call_retrying(s, p.robot, "status", None, None, 15.0))

@@ -35,7 +35,7 @@ def test_estop_answered_and_wheels_zero_under_status_flood():
 def test_cli_retries_stops_on_busy(verb, queries, ok):
     """`virgort cmd estop|stop` asks again while a (rate-limiting) runtime says busy;
     other verbs report busy at once."""
-    from virgort.cli.net import _call_retrying
+    from virgort.cli.cmd import _call_retrying
     from virgort.transport.commands import error_reply, ok_reply
     from virgort.transport.keys import RobotKeys
     from virgort.transport.session import free_tcp_port, loopback_pair, open_session
