@@ -324,28 +324,22 @@ class CommandServer:
         t = self._target
         if verb in MOTION_VERBS and _estopped(t):
             raise CommandError("estopped", "emergency stop is latched; send reset first")
-        if verb == "goto":
-            assert isinstance(req, GotoReq)
-            mission = t.goto(req.x_m, req.y_m)
-            return {"accepted": "goto", "mission": mission, "target": [req.x_m, req.y_m]}
-        if verb == "waypoints":
-            assert isinstance(req, WaypointsReq)
-            mission = t.set_waypoints([(p.x_m, p.y_m) for p in req.points])
-            return {"accepted": "waypoints", "mission": mission, "count": len(req.points)}
-        if verb in ("stop", "resume", "estop", "reset"):
-            getattr(t, verb)()
-            return {"accepted": verb}
-        if verb == "status":
-            assert isinstance(req, StatusReq)
-            data = t.status()
-            if req.reset_stats:
-                t.reset_stats()
-            return data
-        if verb == "config":
-            assert isinstance(req, ConfigReq)
-            if req.set:
-                return t.set_params(req.set)
-            return t.get_params()
+        match req:  # parse_request made the model that belongs to the verb
+            case GotoReq(x_m=x, y_m=y):
+                return {"accepted": "goto", "mission": t.goto(x, y), "target": [x, y]}
+            case WaypointsReq(points=points):
+                mission = t.set_waypoints([(p.x_m, p.y_m) for p in points])
+                return {"accepted": "waypoints", "mission": mission, "count": len(points)}
+            case StatusReq(reset_stats=reset):
+                data = t.status()
+                if reset:
+                    t.reset_stats()
+                return data
+            case ConfigReq(set=changes):
+                return t.set_params(changes) if changes else t.get_params()
+            case EmptyReq() if verb in ("stop", "resume", "estop", "reset"):
+                getattr(t, verb)()
+                return {"accepted": verb}
         raise CommandError("unknown_verb", f"no command {verb!r}")
 
     def close(self) -> None:
