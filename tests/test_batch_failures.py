@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from tests.helpers import ROOT
-from virgort.cli.harness import scenario_config
 from virgort.config import VirgoConfig, load_config
+from virgort.harness import scenario_config
 from virgort.sim.scenario import (
     load_scenario,
     parse_scenario,

@@ -37,7 +37,6 @@ from virgort.config.control import (
 )
 from virgort.config.loading import (
     apply_overrides,
-    bare_message,
     build_config,
     describe_error,
     load_config,
@@ -71,7 +70,6 @@ __all__ = [
     "VirgoConfig",
     "ZenohConfig",
     "apply_overrides",
-    "bare_message",
     "build_config",
     "describe_error",
     "load_config",

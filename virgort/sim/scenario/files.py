@@ -14,7 +14,6 @@ from pydantic import ValidationError
 
 from virgort.config import (
     VirgoConfig,
-    bare_message,
     describe_error,
     read_toml,
     strict_json,
@@ -37,7 +36,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "scenario") -> Scenari
     try:
         scen = Scenario.model_validate_json(strict_json(data), strict=True)
     except ConfigError as exc:
-        raise ScenarioError(bare_message(exc), source=source, field=exc.field) from exc
+        raise ScenarioError(exc.message, source=source, field=exc.field) from exc
     except ValidationError as exc:
         msg, field = _describe(exc)
         raise ScenarioError(msg, source=source, field=field) from exc
@@ -53,12 +52,12 @@ def load_scenario(path: str | Path, base: VirgoConfig | None = None) -> Scenario
     try:
         data = read_toml(p)
     except ConfigError as exc:
-        raise ScenarioError(bare_message(exc), source=str(p)) from exc
+        raise ScenarioError(exc.message, source=str(p)) from exc
     scen = parse_scenario(data, source=str(p))
     try:
         cfg = scen.config(base or VirgoConfig())
     except ScenarioError as exc:
-        raise ScenarioError(bare_message(exc), source=str(p), field=exc.field) from exc
+        raise ScenarioError(exc.message, source=str(p), field=exc.field) from exc
     scen.check_layout(cfg, source=str(p))
     return scen
 

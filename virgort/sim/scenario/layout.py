@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-from virgort.config import VirgoConfig, bare_message, with_overrides
+from virgort.config import VirgoConfig, with_overrides
 from virgort.errors import ConfigError, ScenarioError
 from virgort.sim.world import Box, Wall, nearest_point
 
@@ -40,7 +40,7 @@ def check_layout(scen: Scenario, cfg: VirgoConfig, *, source: str | None = None)
                 with_overrides(cfg, {"controller": {"cruise_speed_mps":
                                                     plan.cruise_speed_mps}})
             except ConfigError as exc:
-                raise ScenarioError(bare_message(exc), source=src,
+                raise ScenarioError(exc.message, source=src,
                                     field=f"{where}.cruise_speed_mps") from exc
         _clear(scen, plan.x_m, plan.y_m, r, src, where, "the start", "")
         wpre = f"robots.{i}.waypoints" if multi else "waypoints"

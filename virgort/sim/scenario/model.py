@@ -9,7 +9,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from virgort.config import VirgoConfig, bare_message, with_overrides
+from virgort.config import VirgoConfig, with_overrides
 from virgort.errors import ConfigError, ScenarioError
 from virgort.sim.scenario import layout
 from virgort.sim.world import Box, Obstacle, SimWorld, Wall
@@ -132,14 +132,14 @@ class Scenario(_Model):
         except ConfigError as exc:
             own = {"controller.cruise_speed_mps": ("robots.0" if self.robots else "robot")
                    + ".cruise_speed_mps"}
-            raise ScenarioError(bare_message(exc), source=source,
+            raise ScenarioError(exc.message, source=source,
                                 field=own.get(exc.field or "", exc.field)) from exc
         if not self.overrides:
             return cfg
         try:
             return with_overrides(cfg, _nest(self.overrides))
         except ConfigError as exc:
-            raise ScenarioError(bare_message(exc), source=source,
+            raise ScenarioError(exc.message, source=source,
                                 field=f"set.{exc.field}" if exc.field else "set") from exc
     def check_layout(self, cfg: VirgoConfig, *, source: str | None = None) -> None:
         """Refuse a layout that can only fail (`virgort.sim.scenario.layout`)."""
