@@ -82,13 +82,17 @@ def test_protective_decel():
 def test_params_from_config():
     """from_config converts degrees and takes max_decel from the drivetrain section."""
     cfg = with_overrides(VirgoConfig(), ["avoidance.zero_alpha_turn=cw", "avoidance.turn_deg=60"])
-    p = AvoidParams.from_config(cfg)
+    p = AvoidParams.from_config(cfg.avoidance, cfg.controller, cfg.robot, cfg.drivetrain)
     assert p.zero_alpha_turn == CW
     assert p.turn_angle == pytest.approx(math.pi / 3)
     assert p.max_decel == cfg.drivetrain.max_decel_mps2
     assert p.pursuit.lookahead_min == cfg.controller.lookahead_min_m
+    # Ranges and brake ≤ max decel are the config's to check (one place, as in Nav2).
+    with pytest.raises(ConfigError) as err:
+        with_overrides(VirgoConfig(), ["avoidance.brake_decel_mps2=5.0"])
+    assert err.value.field == "avoidance.brake_decel_mps2"
     with pytest.raises(ConfigError):
-        AvoidParams(brake_decel=5.0, max_decel=2.0)
+        AvoidParams(zero_alpha_turn=0)
 
 
 # ---------------------------------------------------------------------------

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from virgort.config import VirgoConfig
+from virgort.config import VirgoConfig, with_overrides
 from virgort.control.kinematics import integrate_pose
 from virgort.control.pure_pursuit import (
     PursuitParams,
@@ -137,19 +137,24 @@ def test_pursue_final_approach_only_when_final():
 
 
 def test_params_from_config_and_validation():
-    """from_config maps units (deg → rad, rpm → m/s); nonsense raises ConfigError."""
+    """from_config maps units (deg → rad, rpm → m/s); nonsense raises ConfigError naming
+    the key, from the config or (for what the config does not check) from the law."""
     cfg = VirgoConfig()
     p = PursuitParams.from_config(cfg.controller, cfg.robot, cfg.drivetrain)
     assert p.rotate_in_place == pytest.approx(math.pi / 2)
     assert p.max_wheel_speed == pytest.approx(119 / 60 * math.pi * 0.01)
     assert p.lookahead_min == 0.12
+    # Ranges and L2 ≥ L1 are the config's to check (one place, as in Nav2) ...
     with pytest.raises(ConfigError) as err:
-        PursuitParams(lookahead_min=0.3, lookahead_max=0.2)
-    assert err.value.field == "lookahead_max"
-    with pytest.raises(ConfigError):
+        with_overrides(cfg, ["controller.lookahead_min_m=0.3", "controller.lookahead_max_m=0.2"])
+    assert err.value.field == "controller.lookahead_max_m"
+    with pytest.raises(ConfigError) as err:
+        with_overrides(cfg, ["robot.track_m=-0.01"])
+    assert err.value.field == "robot.track_m"
+    # ... the law checks only what the config does not.
+    with pytest.raises(ConfigError) as err:
         PursuitParams(min_speed=0.1, cruise_speed=0.05)
-    with pytest.raises(ConfigError):
-        PursuitParams(track=-0.01)
+    assert err.value.field == "min_speed"
 
 
 coords = st.floats(-2.0, 2.0, allow_nan=False)

@@ -264,7 +264,8 @@ def test_status_mode_shows_the_hold(verb: str, mode: str) -> None:
 def test_done_has_hysteresis_at_the_zone_edge(offset: float, stays_done: bool) -> None:
     """Reached (zone 2 cm): nudged to 2.5 cm it stays DONE; only past 1.5 zones does it
     track again (before, 2.01 cm restarted tracking and the mode chattered)."""
-    p = av.AvoidParams.from_config(load_config())
+    cfg = load_config()
+    p = av.AvoidParams.from_config(cfg.avoidance, cfg.controller, cfg.robot, cfg.drivetrain)
     state = av.AvoidState(mode=av.Mode.DONE, since=0.0)
     pose = Pose(t=1.0, seq=1, x=-offset, y=0.0, yaw=0.0)
     new, out, _ = av.step(state, 1.0, pose, (0.0, 0.0), p, True)

@@ -11,12 +11,15 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
-from virgort.config import VirgoConfig
 from virgort.control.kinematics import wrap_angle
 from virgort.control.pure_pursuit import PursuitOutput, PursuitParams, pursue, spin
 from virgort.errors import ConfigError
 from virgort.messages import Pose
+
+if TYPE_CHECKING:  # sections are read by attribute: the law never imports pydantic
+    from virgort.config import AvoidanceConfig, ControllerConfig, DrivetrainConfig, RobotConfig
 
 # A robot that has reached its final goal leaves DONE only beyond this many zone radii.
 DONE_HYSTERESIS = 1.5
@@ -42,7 +45,8 @@ _INTERRUPTIBLE = frozenset({Mode.TRACKING, Mode.DETOUR})
 
 @dataclass(frozen=True, slots=True)
 class AvoidParams:
-    """The protocol's parameters, SI. Built from the config by `from_config`."""
+    """The protocol's parameters, SI. Built by `from_config` from sections pydantic has
+    validated; constructed by hand (tests, tools), the values are taken as given."""
 
     pursuit: PursuitParams = field(default_factory=PursuitParams)
     enabled: bool = True
@@ -58,34 +62,22 @@ class AvoidParams:
     zero_alpha_turn: int = CCW
 
     def __post_init__(self) -> None:
-        for name in (
-            "stability_speed",
-            "brake_decel",
-            "max_decel",
-            "stopped_speed",
-            "turn_angle",
-            "turn_tolerance",
-            "detour_dist",
-            "detour_timeout",
-        ):
-            if not getattr(self, name) > 0.0:
-                raise ConfigError("must be > 0", source="avoidance", field=name)
-        if not self.settle >= 0.0:
-            raise ConfigError("must be ≥ 0", source="avoidance", field="settle")
+        # The config sections check every range and brake_decel ≤ max_decel; this is the
+        # law's own encoding of `zero_alpha_turn` (0 would never turn).
         if self.zero_alpha_turn not in (CCW, CW):
             raise ConfigError("must be +1 or -1", source="avoidance", field="zero_alpha_turn")
-        if self.brake_decel > self.max_decel:
-            raise ConfigError("above max_decel", source="avoidance", field="brake_decel")
 
     @classmethod
-    def from_config(cls, cfg: VirgoConfig) -> AvoidParams:
-        av, dr = cfg.avoidance, cfg.drivetrain
+    def from_config(
+        cls, av: AvoidanceConfig, ctl: ControllerConfig, robot: RobotConfig,
+        drive: DrivetrainConfig,
+    ) -> AvoidParams:
         return cls(
-            pursuit=PursuitParams.from_config(cfg.controller, cfg.robot, dr),
+            pursuit=PursuitParams.from_config(ctl, robot, drive),
             enabled=av.enabled,
             stability_speed=av.stability_speed_mps,
             brake_decel=av.brake_decel_mps2,
-            max_decel=dr.max_decel_mps2,
+            max_decel=drive.max_decel_mps2,
             stopped_speed=av.stopped_speed_mps,
             settle=av.settle_s,
             turn_angle=math.radians(av.turn_deg),

@@ -9,16 +9,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from virgort.config import ControllerConfig, DrivetrainConfig, RobotConfig
 from virgort.control.kinematics import forward, saturate, wrap_angle
 from virgort.errors import ConfigError
 from virgort.messages import Pose
 
+if TYPE_CHECKING:  # sections are read by attribute: the law never imports pydantic
+    from virgort.config import ControllerConfig, DrivetrainConfig, RobotConfig
+
 
 @dataclass(frozen=True, slots=True)
 class PursuitParams:
-    """Everything the law needs, SI. Validated on construction (ConfigError on nonsense)."""
+    """Everything the law needs, SI. Built by `from_config` from sections pydantic has
+    validated; constructed by hand (tests, tools), the values are taken as given."""
 
     lookahead_min: float = 0.12  # L1, m
     lookahead_max: float = 0.30  # L2, m
@@ -34,29 +38,9 @@ class PursuitParams:
     shell_ratio: float = 1.0  # ball speed / wheel surface speed
 
     def __post_init__(self) -> None:
-        positive = (
-            "lookahead_min",
-            "lookahead_max",
-            "waypoint_zone",
-            "cruise_speed",
-            "max_wheel_speed",
-            "track",
-            "rotate_in_place",
-            "turn_wheel_speed",
-            "shell_ratio",
-        )
-        for name in positive:
-            if not getattr(self, name) > 0.0:
-                raise ConfigError("must be > 0", source="pursuit", field=name)
-        for name in ("min_turn_radius", "min_speed", "approach_dist"):
-            if not getattr(self, name) >= 0.0:
-                raise ConfigError("must be ≥ 0", source="pursuit", field=name)
-        if self.lookahead_max < self.lookahead_min:
-            raise ConfigError("L2 below L1", source="pursuit", field="lookahead_max")
+        # The config sections check every range and L2 ≥ L1; they do not check this.
         if self.min_speed > self.cruise_speed:
             raise ConfigError("above cruise_speed", source="pursuit", field="min_speed")
-        if self.rotate_in_place > math.pi:
-            raise ConfigError("must be ≤ π", source="pursuit", field="rotate_in_place")
 
     @classmethod
     def from_config(

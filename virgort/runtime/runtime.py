@@ -108,7 +108,8 @@ class Runtime:
             "controller": LoopStats("controller", cfg.rates.controller_hz),
             "drivetrain": LoopStats("drivetrain", cfg.rates.drivetrain_hz),
         }
-        self.p = av.AvoidParams.from_config(cfg)
+        self.p = av.AvoidParams.from_config(cfg.avoidance, cfg.controller, cfg.robot,
+                                            cfg.drivetrain)
         self.detector = Detector(cfg.detector)
         # Mission (owned by the commander task).
         self._mission: list[tuple[float, float]] = []
@@ -303,7 +304,9 @@ class Runtime:
             section, name = key.split(".")
             nested.setdefault(section, {})[name] = value
         cfg = with_overrides(self.cfg, nested)  # raises ConfigError naming the field
-        params = av.AvoidParams.from_config(cfg)  # may reject a combination: before any change
+        # May reject a combination: before any change.
+        params = av.AvoidParams.from_config(cfg.avoidance, cfg.controller, cfg.robot,
+                                            cfg.drivetrain)
         self.cfg, self.p = cfg, params
         if any(k.startswith("detector.") for k in changes):
             self.detector.retune(cfg.detector)  # keeps the learnt Earth field
