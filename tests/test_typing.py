@@ -23,10 +23,11 @@ STRICT_FLAGS = (
     "disallow_untyped_decorators", "warn_unused_ignores", "warn_return_any",
     "no_implicit_reexport", "strict_equality", "extra_checks",
 )
-# The modules that must stay strict (issue 11, M6): the sans-IO codecs, the magnetics
-# and the simulated plant's pure parts.
+# The modules that must stay strict (issue 11, M6): the sans-IO codecs, the control
+# laws, the detector, the magnetics and the simulated plant's pure parts.
 STRICT_MODULES = (
-    "virgort.units", "virgort.magnetics.*", "virgort.serial.protocol",
+    "virgort.units", "virgort.control.*", "virgort.detector.*",
+    "virgort.magnetics.*", "virgort.serial.protocol",
     "virgort.transport.codec", "virgort.sim.geometry", "virgort.sim.field",
     "virgort.sim.ball", "virgort.sim.contacts", "virgort.sim.robot", "virgort.sim.world",
 )
