@@ -121,13 +121,10 @@ class Detector:
         """Evaluate one sample and return the verdict for it. `v` is the robot's forward
         speed (m/s, from its pose) when known: a reading from the rear sector is taken
         for another robot ahead only while the robot drives forward (docs/detector.md).
-
-        A sample with a non-finite yaw, or a field component that is not finite or
-        beyond `max_field_ut`, is ignored (counted in `stats.rejected`); the verdict
-        returned for it repeats the last one.
-        """
+        A sample with a non-finite yaw, or a field component not finite or beyond
+        `max_field_ut`, is ignored (`stats.rejected`): its verdict repeats the last one."""
+        # Reject: `not (a <= b)` is also true for NaN; an absurd reading would ruin sums.
         lim = self.params.max_field
-        # `not (a <= b)` is also true for NaN; an absurd reading would ruin the sums.
         if not (abs(s.bx) <= lim and abs(s.by) <= lim and abs(s.bz) <= lim
                 and math.isfinite(s.yaw)):
             self._rejected += 1
@@ -138,18 +135,20 @@ class Detector:
         u = complex(math.cos(s.yaw), -math.sin(s.yaw))
         ref, flag = self._ref, self._flag
         warm = ref.warm
-        # Calibrated value against the reference predicted at this yaw, smoothed.
+        # Predict the reference at this yaw; smooth; bearing, with the rear sector folded.
         c, cz, margin = ref.predict(m, u, s.bz, self._split.earth, self._split.unc)
         mag = self._magnitude(c, cz)
         raw, alpha = self._bearing(c, mag, v, k)
+        # Decide (never before the window is full).
         if warm:
             self._decide(mag, alpha, raw, margin)
         flagged = flag.flagged
+        # The reference's age is bounded, flags or not: start afresh from here.
         if flag.too_old(ref.age(k)):
             self._rewarms += 1
             self._restart()
             return self._verdict(s, False, alpha, mag, None)
-        # Queued; it enters the reference after the lag, if it was admissible now.
+        # Admit: queued, it enters the reference after the lag if it was admissible now.
         ref.offer(m, u, s.bz, not warm or flag.admits(mag), flag.clean(mag, margin), k, warm)
         dist = None
         if flagged and mag > 0.0:
