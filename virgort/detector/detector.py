@@ -43,27 +43,28 @@ class Detector:
     """
 
     def __init__(self, cfg: DetectorConfig) -> None:
+        self._split = EarthSplit(DetectorParams.from_config(cfg))
         self._configure(cfg)
-        self._split = EarthSplit(self.params)
         self.reset()
 
     def _configure(self, cfg: DetectorConfig) -> None:
+        """One part per piece of state, each over the SI parameters of `cfg`."""
         self.cfg = cfg
         self.params = p = DetectorParams.from_config(cfg)
+        self._split.configure(p)
+        self._ref = LaggedReference(p.window_samples, p.lag_samples, self._split.learn)
         self._smooth = MovingMean(p.smooth_samples, 0j)
         self._smooth_z = MovingMean(p.smooth_samples, 0.0)
         self._alpha = MovingMean(p.alpha_samples, 0j)
         self._flag = FlagState(p)
+        self._rear = RearRule(p)
 
     # -- state ----------------------------------------------------------------
 
     def reset(self) -> None:
         """Forget everything, the Earth-field split included; warm up again."""
-        p = self.params
-        self._split.configure(p)
         self._split.reset()
-        self._ref = LaggedReference(p.window_samples, p.lag_samples, self._split.learn)
-        self._rear = RearRule(p)  # forgets where steel was seen, too
+        self._rear.reset()
         self._samples = 0
         self._rejected = 0
         self._flags = 0

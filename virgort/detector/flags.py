@@ -115,17 +115,21 @@ class RearRule:
     def __init__(self, p: DetectorParams) -> None:
         self._rear = math.pi - p.robot_sector
         self._release = p.release
-        # Sample count when steel (an unmirrored reading ≥ release) was last seen on the
-        # left (index 0) and on the right (index 1); a reference restart keeps it.
-        self._steel_at = [-(10**9), -(10**9)]
         # |mean calibrated vector| over the alpha window, for the growth evidence.
         self._hist: deque[float] = deque(maxlen=ROBOT_GROWTH_SAMPLES + 1)
-        self.robot = False  # how the raised flag was read: True = another robot
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything, where steel was seen included."""
+        # Sample count when steel (an unmirrored reading ≥ release) was last seen on the
+        # left (index 0) and on the right (index 1); `clear` keeps it.
+        self._steel_at = [-(10**9), -(10**9)]
+        self.clear()
 
     def clear(self) -> None:
         """Forget the growth history and the latch (not where steel was seen)."""
         self._hist.clear()
-        self.robot = False
+        self.robot = False  # how the raised flag was read: True = another robot
 
     def is_rear(self, raw: float) -> bool:
         return abs(raw) > self._rear
