@@ -177,7 +177,8 @@ def digest(rows: Iterator[tuple[object, ...]]) -> str:
     return h.hexdigest()[:16]
 
 
-@pytest.mark.parametrize(("over", "expect", "counts"), CASES)
+@pytest.mark.parametrize(("over", "expect", "counts"), CASES, ids=[
+    "default", "vertical-with-prior", "no-yaw-compensation-no-lag", "short-window-no-robot"])
 def test_trace_is_unchanged_by_the_rebuild(
     over: dict[str, object], expect: str, counts: tuple[int, int, int, int, int]
 ) -> None:
