@@ -187,9 +187,10 @@ def is_still(pose: Pose, params: AvoidParams) -> bool:
 DETECT_REACH = 0.05  # m
 OBSTACLE_R = 0.03  # m
 # A path clears a remembered obstacle when it passes this far from the disc's centre:
-# the shell (3 cm), the disc (3 cm) and 4 cm: a box is wider than the disc (0.085 left
-# 4 of 8 failing gap and channel cases failing; 168 bench runs: 3 failures against 4).
-CLEARANCE = 0.10  # m
+# the shell (3 cm), the disc (3 cm) and 2.5 cm: a box is wider than the disc. 10 cm
+# passed 4 more of 8 failing gap and channel cases, but multi_robot.toml went from 2
+# contacts to 4 (other robots move on from where they were remembered).
+CLEARANCE = 0.085  # m
 # How far past P_I the way on toward the goal must be clear.
 ONWARD = 0.2  # m
 MAX_STEEL = 8
