@@ -19,7 +19,6 @@ import asyncio
 import logging
 import math
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from typing import Any
@@ -30,6 +29,7 @@ from virgort.control.kinematics import slew
 from virgort.detector import Detector
 from virgort.errors import CommandError, ConfigError
 from virgort.messages import Detection, Pose, WheelCommand
+from virgort.runtime import journal as jr
 from virgort.runtime.channels import Latest
 from virgort.runtime.clock import Clock
 from virgort.runtime.plant import Plant, PlantPorts
@@ -138,13 +138,7 @@ class Runtime:
         self._flagged = False
         self._pending = False
         self._hold_since: float | None = None
-        # Observability.
-        self.events: deque[dict[str, Any]] = deque(maxlen=512)
-        # Bounded: a daemon runs for days (a scenario's handful all fit).
-        self.avoidance_events: deque[dict[str, Any]] = deque(maxlen=1000)
-        self.detections: deque[dict[str, Any]] = deque(maxlen=1000)
-        self._avoidance_total = 0
-        self._listeners: list[Callable[[dict[str, Any]], None]] = []
+        self.journal = jr.Journal()
         self._shutdown = asyncio.Event()
         self.running = False
 
@@ -233,13 +227,13 @@ class Runtime:
 
     def stop(self) -> None:
         self._paused = True
-        self._emit({"type": "stop", "reason": "command"})
+        self.journal.emit(jr.Stopped(self.clock.now()))
 
     def resume(self) -> None:
         """Lift a pause (from `stop` or `reset`). Refused while held, like `goto`."""
         self._refuse_motion_if_held()
         self._paused = False
-        self._emit({"type": "resume"})
+        self.journal.emit(jr.Resumed(self.clock.now()))
         log.info("%s: resumed by command", self.cfg.robot_id)
 
     def hold_reason(self) -> str | None:
@@ -269,20 +263,21 @@ class Runtime:
         as fast as they can); above it, a braking ramp."""
         self._estop = True
         self._preempt(av.WheelTarget(0.0, 0.0, self._estop_decel(), "estop"))
-        self._emit({"type": "estop"})
+        self.journal.emit(jr.Estopped(self.clock.now()))
 
     def reset(self) -> None:
         """Clear the e-stop latch and a latched safe stop (a pose jump). As ISO 13850
         asks, clearing never starts motion by itself: the robot is left paused until a
         fresh `resume` or `goto`. A stop for inputs that are still stale stays."""
-        was = {"estop": self._estop, "safe_stop": self.safe_stop}
+        was = jr.Reset(self.clock.now(), self._estop, self.safe_stop)
         self._estop = False
         self._pose_jump = None
         self._paused = True
         if self.safe_stop is not None and self._problem() is None:
             self.safe_stop = None
-        self._emit({"type": "reset", **was})
-        log.info("%s: reset (%s); paused until resume or goto", self.cfg.robot_id, was)
+        self.journal.emit(was)
+        log.info("%s: reset (%s); paused until resume or goto", self.cfg.robot_id,
+                 {"estop": was.estop, "safe_stop": was.safe_stop})
 
     def get_params(self) -> dict[str, Any]:
         out = {}
@@ -307,7 +302,7 @@ class Runtime:
         self.cfg, self.p = cfg, params
         if any(k.startswith("detector.") for k in changes):
             self.detector.retune(cfg.detector)  # keeps the learnt Earth field
-        self._emit({"type": "config", "changes": changes})
+        self.journal.emit(jr.ConfigChanged(self.clock.now(), changes))
         return self.get_params()
 
     def reset_stats(self) -> None:
@@ -316,7 +311,20 @@ class Runtime:
             s.reset()
 
     def add_event_listener(self, fn: Callable[[dict[str, Any]], None]) -> None:
-        self._listeners.append(fn)
+        self.journal.add_listener(fn)
+
+    @property
+    def events(self) -> list[dict[str, Any]]:
+        """The recent events, in their wire form."""
+        return [e.as_dict() for e in self.journal.events]
+
+    @property
+    def detections(self) -> list[dict[str, Any]]:
+        return [d.as_dict() for d in self.journal.detections]
+
+    @property
+    def avoidance_events(self) -> list[dict[str, Any]]:
+        return [a.as_dict() for a in self.journal.avoidances]
 
     # ------------------------------------------------------------------ status
 
@@ -357,7 +365,7 @@ class Runtime:
             },
             "wheels": {"left_mps": self._cmd_left, "right_mps": self._cmd_right},
             "obstacle_flag": self._flagged,
-            "avoidance_events": self._avoidance_total,
+            "avoidance_events": self.journal.avoidance_total,
             "link_ok": self.plant.link_ok(),
             "plant": None if plant is None else {
                 "tumbled": plant.value.tumbled, "contact": plant.value.contact,
@@ -373,15 +381,6 @@ class Runtime:
                           self.goal, self.wheels)
             },
         }
-
-    def _emit(self, event: dict[str, Any]) -> None:
-        event = {"t_s": round(self.clock.now(), 4), **event}
-        self.events.append(event)
-        for fn in self._listeners:
-            try:
-                fn(event)
-            except Exception:  # a faulty listener must not stop the robot's control
-                log.exception("event listener failed")
 
     # ------------------------------------------------------------------ loops
 
@@ -459,13 +458,10 @@ class Runtime:
 
     def _record_detection(self, now: float, det: Detection) -> None:
         pose_item = self.ports.pose.peek()
-        self.detections.append({
-            "t_s": round(now, 4), "alpha_deg": round(math.degrees(det.alpha), 2),
-            "magnitude_ut": round(det.magnitude * 1e6, 2),
-            "distance_cm": None if det.distance is None else round(det.distance * 100, 2),
-            "x_m": None if pose_item is None else pose_item.value.x,
-            "y_m": None if pose_item is None else pose_item.value.y,
-        })
+        self.journal.detection(jr.DetectionRecord(
+            now, det.alpha, det.magnitude, det.distance,
+            None if pose_item is None else pose_item.value.x,
+            None if pose_item is None else pose_item.value.y))
 
     def _on_obstacle(self, now: float, det: Detection) -> None:
         """Start the protocol for a flagged obstacle, if it can take one now. Also while
@@ -492,28 +488,12 @@ class Runtime:
             self._preempt(out)  # the stop goes out now, not at the controller's next tick
         if ev is not None:
             self._record_transition(ev)
-            record = {
-                "t_s": round(now, 4),
-                "alpha_deg": round(math.degrees(det.alpha), 2),
-                "turn": ev.turn,
-                "speed_at_detection_mps": round(ev.speed_at_detection_mps or 0.0, 4),
-                "braked": bool(ev.braked),
-                "x_m": round(pose_item.value.x, 4),
-                "y_m": round(pose_item.value.y, 4),
-                "intermediate": None,
-            }
-            self.avoidance_events.append(record)
-            self._avoidance_total += 1
+            self.journal.avoidance(jr.AvoidanceRecord(
+                now, det.alpha, ev.turn, ev.speed_at_detection_mps, bool(ev.braked),
+                pose_item.value.x, pose_item.value.y))
 
     def _record_transition(self, ev: av.Transition) -> None:
-        if ev.to_mode is av.Mode.TURNING and ev.intermediate and self.avoidance_events:
-            self.avoidance_events[-1]["intermediate"] = [round(c, 4) for c in ev.intermediate]
-        self._emit({
-            "type": "transition", "from": ev.from_mode.value, "to": ev.to_mode.value,
-            "reason": ev.reason, "alpha_deg": ev.alpha_deg, "turn": ev.turn,
-            "speed_at_detection_mps": ev.speed_at_detection_mps, "braked": ev.braked,
-            "intermediate": ev.intermediate,
-        })
+        self.journal.transition(self.clock.now(), ev)
 
     # -- commander
 
@@ -536,29 +516,29 @@ class Runtime:
             self.avoid.send(av.AvoidState(mode=av.Mode.IDLE, since=now), t=now)
         # else: the obstacle is still sensed, so the stop-turn-go in progress
         # finishes first, then the robot heads for the new goal from where it is.
-        self._emit({"type": "mission", "id": self._mission_id,
-                    "waypoints": len(self._mission)})
+        self.journal.emit(jr.MissionStarted(self.clock.now(), self._mission_id,
+                                            len(self._mission)))
         return self._mission_id
 
     def _commander_tick(self, now: float) -> None:
         plant = self.ports.status.peek()
         if plant is not None and plant.value.tumbled and self.mission_state == "active":
             self.mission_state = "failed"
-            self._emit({"type": "mission_failed", "reason": "tumbled"})
+            self.journal.emit(jr.MissionFailed(now, "tumbled"))
         state = self.avoid.peek()
         assert state is not None
         if self.mission_state == "active":
             pose = self.ports.pose.peek()
             if state.value.mode is av.Mode.DONE and self._index == len(self._mission) - 1:
                 self.mission_state = "reached"
-                self._emit({"type": "mission_reached", "index": self._index})
+                self.journal.emit(jr.MissionReached(now, self._index))
             elif pose is not None and self._index < len(self._mission) - 1:
                 x, y = self._mission[self._index]
                 near = math.hypot(pose.value.x - x, pose.value.y - y)
                 tracking = state.value.mode is av.Mode.TRACKING
                 if tracking and near <= self.cfg.controller.waypoint_zone_m:
                     self._index += 1
-                    self._emit({"type": "waypoint_reached", "index": self._index - 1})
+                    self.journal.emit(jr.WaypointReached(now, self._index - 1))
         goal = None
         if self.mission_state == "active":
             x, y = self._mission[self._index]
@@ -768,14 +748,14 @@ class Runtime:
                      or self.mission_state == "active" or self._moving())
             if self.safe_stop != problem and (self.safe_stop is not None or latch):
                 was, self.safe_stop = self.safe_stop, problem
-                self._emit({"type": "safe_stop", "reason": problem, "was": was})
+                self.journal.emit(jr.SafeStopped(now, problem, was))
                 log.warning("%s: safe stop: %s", self.cfg.robot_id, problem)
             return
         if self.safe_stop is not None:
             if self._fresh_since is None:
                 self._fresh_since = now
             elif now - self._fresh_since >= self.cfg.safety.recover_s:
-                self._emit({"type": "recovered", "after": self.safe_stop})
+                self.journal.emit(jr.Recovered(now, self.safe_stop))
                 resuming = self.mission_state == "active" and not self._paused
                 log.warning("%s: recovered from safe stop (%s): inputs fresh for %.2f s%s",
                             self.cfg.robot_id, self.safe_stop, self.cfg.safety.recover_s,
