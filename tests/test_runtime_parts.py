@@ -9,7 +9,11 @@ from typing import Any
 import pytest
 
 from virgort.control import avoidance as av
+from virgort.messages import WheelCommand
+from virgort.runtime import drivetrain as dr
 from virgort.runtime import journal as jr
+from virgort.runtime.channels import Stamped
+from virgort.runtime.clock import LoopClock, run_virtual
 
 # --------------------------------------------------------------------------- journal
 
@@ -84,3 +88,126 @@ def test_journal_logs_are_bounded_and_turning_fills_in_p_i() -> None:
     assert j.avoidances[-1].as_dict()["intermediate"] == [0.1235, -0.1]
     assert j.avoidance_total == 1
     assert got[-1]["type"] == "transition" and got[-1]["to"] == "turning"
+
+
+# --------------------------------------------------------------------------- drivetrain
+
+LIM = dr.DriveLimits(avoid=av.AvoidParams(), accel=0.5, vmax=0.3, period=0.01,
+                     keepalive=0.2, max_age=0.1)
+GO = av.WheelTarget(0.1, 0.1, 0.15, "track")
+HELD = av.WheelTarget(0.0, 0.0, 2.0, "stop")
+
+
+def _item(seq: int, t: float = 1.0) -> Stamped[av.WheelTarget]:
+    return Stamped(GO, t, seq)
+
+
+# (state, item, now, overdue) → (target reason, decel, controller_stale, held kept)
+SELECT: list[tuple[dr.DriveState, Stamped[av.WheelTarget] | None, float, bool,
+                   tuple[str, float, bool, bool]]] = [
+    (dr.DriveState(), None, 1.0, False, ("stale:controller", 2.0, False, False)),
+    (dr.DriveState(), None, 1.0, True, ("stale:controller", 2.0, True, False)),
+    (dr.DriveState(left=0.1, right=0.1), _item(1, t=0.85), 1.0, False,
+     ("stale:controller", 0.15, True, False)),
+    (dr.DriveState(hold_until_seq=5, held=HELD), _item(3), 1.0, False,
+     ("stop", 2.0, False, True)),
+    (dr.DriveState(hold_until_seq=5), _item(5), 1.0, False, ("track", 0.15, False, False)),
+    (dr.DriveState(hold_until_seq=5, held=HELD, controller_stale=True), _item(6), 1.0, True,
+     ("track", 0.15, False, False)),
+]
+
+
+@pytest.mark.parametrize(("state", "item", "now", "overdue", "want"), SELECT)
+def test_drivetrain_select(state: dr.DriveState, item: Stamped[av.WheelTarget] | None,
+                           now: float, overdue: bool, want: tuple[str, float, bool, bool]) -> None:
+    """The tick's target: the controller's, a preempted stop it has not seen, or a
+    protective stop (ramp above the stability speed) when its output is stale."""
+    new, target = dr.select(state, item, now, LIM, overdue)
+    assert (target.reason, target.max_decel, new.controller_stale,
+            new.held is not None) == want
+
+
+# (state, now, target, force) → (left after, sent seq or None)
+SLEW: list[tuple[dr.DriveState, float, av.WheelTarget, bool, tuple[float, int | None]]] = [
+    # the first command gets one period: 0.5 m/s² · 10 ms
+    (dr.DriveState(), 1.0, GO, False, (0.005, 1)),
+    # a braking ramp in the same instant as the last tick: no step, nothing sent
+    (dr.DriveState(0.1, 0.1, 4, 1.0, 1.0), 1.0, av.WheelTarget(0, 0, 0.15, "brake"), False,
+     (0.1, None)),
+    # ... unless forced (a preempted stop goes out at once)
+    (dr.DriveState(0.1, 0.1, 4, 1.0, 1.0), 1.0, av.WheelTarget(0, 0, 0.15, "brake"), True,
+     (0.1, 5)),
+    # a stop at the motors' limit gets one period even in the same instant
+    (dr.DriveState(0.1, 0.1, 4, 1.0, 1.0), 1.0, HELD, False, (0.08, 5)),
+    # an unchanged command is re-sent only after the keepalive
+    (dr.DriveState(0.1, 0.1, 4, 1.0, 0.9), 1.01, GO, False, (0.1, None)),
+    (dr.DriveState(0.1, 0.1, 4, 1.0, 0.8), 1.01, GO, False, (0.1, 5)),
+    # a braking ramp over 10 ms at 0.15 m/s²
+    (dr.DriveState(0.1, 0.1, 4, 1.0, 1.0), 1.01, av.WheelTarget(0, 0, 0.15, "brake"), False,
+     (0.0985, 5)),
+]
+
+
+@pytest.mark.parametrize(("state", "now", "target", "force", "want"), SLEW)
+def test_drivetrain_slew_step(state: dr.DriveState, now: float, target: av.WheelTarget,
+                              force: bool, want: tuple[float, int | None]) -> None:
+    """One slew step within the limits, and whether a command goes out."""
+    new, cmd = dr.slew_step(state, now, target, LIM, force)
+    assert new.left == pytest.approx(want[0], abs=1e-12)
+    assert (None if cmd is None else cmd.seq) == want[1]
+    assert new.last_t == now
+    if cmd is not None:
+        assert (cmd.left, cmd.reason, new.sent_t, new.seq) == (new.left, target.reason, now,
+                                                              cmd.seq)
+
+
+@pytest.mark.parametrize(("speed", "bounded", "estop", "brake_time"), [
+    (0.0, 0.0, math.inf, 0.2),
+    (0.04, 0.04, math.inf, 0.04 / 0.15 + 0.2),
+    (0.05, 0.05, 0.15, 0.05 / 0.15 + 0.2),
+    (0.5, 0.3, 0.15, 0.5 / 0.15 + 0.2),
+    (3.0, 0.3, 0.15, 10.0),
+    (math.nan, 0.0, None, None),
+    (-math.inf, 0.0, None, None),
+])
+def test_drivetrain_laws(speed: float, bounded: float, estop: float | None,
+                         brake_time: float | None) -> None:
+    """Wheel speeds are bounded and finite; an e-stop is abrupt only at or below the
+    stability speed; the brake time is the ramp plus 0.2 s, at most 10 s."""
+    assert dr.bounded(speed, LIM.vmax) == bounded
+    if estop is not None and brake_time is not None:
+        s = dr.DriveState(speed, speed)
+        assert dr.estop_decel(s, LIM) == estop
+        assert dr.brake_time(s, LIM) == pytest.approx(brake_time)
+
+
+class _Recorder:
+    """Takes wheel commands and keeps them (stands for the plant's command port)."""
+
+    def __init__(self) -> None:
+        self.commands: list[WheelCommand] = []
+
+    def command_wheels(self, cmd: WheelCommand) -> None:
+        self.commands.append(cmd)
+
+
+def test_brake_to_stop_ramps_then_zeroes() -> None:
+    """After the tasks: from 0.3 m/s the drivetrain ramps down at brake_decel per
+    period while above the stability speed, then sends one final zero named shutdown."""
+    rec = _Recorder()
+    d = dr.Drivetrain(rec, LIM)  # type: ignore[arg-type]
+    d.state = dr.DriveState(0.3, 0.3, 7, 0.0, 0.0)
+
+    async def main() -> None:
+        await d.brake_to_stop(LoopClock())
+
+    run_virtual(main())
+    lefts = [c.left for c in rec.commands]
+    ramp = lefts[:-1]
+    steps = [a - b for a, b in zip([0.3, *ramp[:-1]], ramp, strict=True)]
+    # (the first forced command may come in the instant of the last one: no step)
+    assert all(s == pytest.approx(0.15 * 0.01) for s in steps[1:]), steps
+    # the ramp ends with the first command at or below the stability speed
+    assert ramp[-2] > 0.04 >= ramp[-1] > 0.04 - 0.0015 - 1e-9
+    assert (lefts[-1], rec.commands[-1].reason) == (0.0, "shutdown")
+    assert [c.seq for c in rec.commands] == list(range(8, 8 + len(rec.commands)))

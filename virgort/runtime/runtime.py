@@ -25,13 +25,20 @@ from typing import Any
 
 from virgort.config import VirgoConfig, with_overrides
 from virgort.control import avoidance as av
-from virgort.control.kinematics import slew
 from virgort.detector import Detector
 from virgort.errors import CommandError, ConfigError
-from virgort.messages import Detection, Pose, WheelCommand
+from virgort.messages import Detection, Pose
 from virgort.runtime import journal as jr
 from virgort.runtime.channels import Latest
 from virgort.runtime.clock import Clock
+from virgort.runtime.drivetrain import (
+    DriveLimits,
+    Drivetrain,
+    brake_time,
+    estop_decel,
+    protective_decel,
+    shutdown_target,
+)
 from virgort.runtime.plant import Plant, PlantPorts
 from virgort.runtime.stats import LoopStats
 
@@ -77,13 +84,6 @@ _BUSY = frozenset({av.Mode.BRAKING, av.Mode.STOPPING, av.Mode.STOPPED, av.Mode.T
 _PROTOCOL = _BUSY | {av.Mode.DETOUR}
 
 
-def _bounded(speed: float, limit: float) -> float:
-    """A wheel speed the motors can take: never NaN or infinite, never past the limit."""
-    if not math.isfinite(speed):
-        return 0.0
-    return max(-limit, min(limit, speed))
-
-
 class _Shutdown(Exception):
     """Raised inside the task group to end it on request."""
 
@@ -127,14 +127,7 @@ class Runtime:
         self._conflicts: tuple[str, ...] = ()
         self._pose_jump: str | None = None  # latched until reset
         self._last_pose: tuple[int, float, Pose] | None = None  # seq, arrival, pose
-        # Drivetrain state.
-        self._cmd_left = 0.0
-        self._cmd_right = 0.0
-        self._cmd_seq = 0
-        self._hold_until_seq = 0
-        self._held: av.WheelTarget | None = None
-        self._last_drive_t: float | None = None
-        self._sent_t = -math.inf
+        self.drivetrain = Drivetrain(plant, DriveLimits.from_config(cfg, self.p))
         self._flagged = False
         self._pending = False
         self._hold_since: float | None = None
@@ -164,12 +157,9 @@ class Runtime:
             pass
         finally:
             self.running = False
-            try:
-                # An error or a cancellation ended the tasks mid-motion: brake here
-                # (the tasks are gone) rather than stop abruptly and tumble the ball.
-                await self._brake_out()
-            finally:
-                self._stop_wheels_now("shutdown")
+            # An error or a cancellation ended the tasks mid-motion: brake here (the
+            # tasks are gone) rather than stop abruptly and tumble the ball; then zero.
+            await self.drivetrain.brake_to_stop(self.clock)
 
     def shutdown(self) -> None:
         self._shutdown.set()
@@ -178,38 +168,11 @@ class Runtime:
         await self._shutdown.wait()
         # Brake to a standstill first (a ball that is stopped abruptly from above its
         # stability speed tumbles), then end the tasks; bounded so exit stays prompt.
-        deadline = self.clock.now() + self._brake_time()
-        while self._moving() and self.clock.now() < deadline:
-            await self.clock.sleep(1.0 / self.cfg.rates.drivetrain_hz)
+        dt = self.drivetrain
+        deadline = self.clock.now() + brake_time(dt.state, dt.limits)
+        while dt.state.moving and self.clock.now() < deadline:
+            await self.clock.sleep(dt.limits.period)
         raise _Shutdown
-
-    def _brake_time(self) -> float:
-        """How long a controlled stop from the commanded speed takes, plus a margin."""
-        speed = 0.5 * abs(self._cmd_left + self._cmd_right)
-        return min(10.0, speed / self.p.brake_decel + 0.2)
-
-    async def _brake_out(self) -> None:
-        """Ramp the wheels down at the safe deceleration while above the stability
-        speed; below it the final zero may be abrupt."""
-        if not self._moving():
-            return
-        step = 1.0 / self.cfg.rates.drivetrain_hz
-        deadline = self.clock.now() + self._brake_time()
-        while self.clock.now() < deadline:
-            if 0.5 * abs(self._cmd_left + self._cmd_right) <= self.p.stability_speed:
-                return
-            self._drive(self.clock.now(),
-                        av.WheelTarget(0.0, 0.0, self.p.brake_decel, "shutdown"), force=True)
-            await self.clock.sleep(step)
-
-    def _stop_wheels_now(self, reason: str) -> None:
-        self._cmd_left = self._cmd_right = 0.0
-        self._cmd_seq += 1
-        try:
-            t = self.clock.now()
-            self.plant.command_wheels(WheelCommand(t, self._cmd_seq, 0.0, 0.0, reason))
-        except Exception:  # the last word must not hide the error that brought us here
-            log.exception("could not command the final stop")
 
     # ------------------------------------------------------------------ commands
 
@@ -262,7 +225,9 @@ class Runtime:
         at or below the stability speed the command is zero at once (the motors then stop
         as fast as they can); above it, a braking ramp."""
         self._estop = True
-        self._preempt(av.WheelTarget(0.0, 0.0, self._estop_decel(), "estop"))
+        dt = self.drivetrain
+        dt.preempt(self.clock.now(), av.WheelTarget(0.0, 0.0, estop_decel(dt.state, dt.limits),
+                                                    "estop"), self.wheels.statistics().sent)
         self.journal.emit(jr.Estopped(self.clock.now()))
 
     def reset(self) -> None:
@@ -300,6 +265,7 @@ class Runtime:
         cfg = with_overrides(self.cfg, nested)  # raises ConfigError naming the field
         params = av.AvoidParams.from_config(cfg)  # may reject a combination: before any change
         self.cfg, self.p = cfg, params
+        self.drivetrain.limits = DriveLimits.from_config(cfg, params)
         if any(k.startswith("detector.") for k in changes):
             self.detector.retune(cfg.detector)  # keeps the learnt Earth field
         self.journal.emit(jr.ConfigChanged(self.clock.now(), changes))
@@ -356,14 +322,15 @@ class Runtime:
             "paused": self._paused,
             "estop": self._estop,
             "safe_stop": self.safe_stop,
-            "stale": sorted(k for k, v in self._stale.items() if v),
+            "stale": self._stale_inputs(),
             "conflicts": list(self._conflicts),
             "pose": None if pose is None else {
                 "x_m": pose.value.x, "y_m": pose.value.y,
                 "yaw_deg": math.degrees(pose.value.yaw), "v_mps": pose.value.v,
                 "age_s": self.ports.pose.age(),
             },
-            "wheels": {"left_mps": self._cmd_left, "right_mps": self._cmd_right},
+            "wheels": {"left_mps": self.drivetrain.state.left,
+                       "right_mps": self.drivetrain.state.right},
             "obstacle_flag": self._flagged,
             "avoidance_events": self.journal.avoidance_total,
             "link_ok": self.plant.link_ok(),
@@ -477,15 +444,16 @@ class Runtime:
             return
         self._pending = False
         self.avoid.send(new)
-        if out.max_decel < self.p.max_decel and self._last_drive_t == now:
+        sent = self.wheels.statistics().sent
+        if out.max_decel < self.p.max_decel and self.drivetrain.state.last_t == now:
             # A braking ramp, and the drivetrain has already taken its step at this
             # instant: a second step now would double the deceleration within one
             # physics step (0.3 m/s² each in the sim, tumble at 0.5). Hold the ramp
             # for the next tick instead (≤ one drivetrain period later).
-            self._hold_until_seq = self.wheels.statistics().sent
-            self._held = out
+            self.drivetrain.hold(out, sent)
         else:
-            self._preempt(out)  # the stop goes out now, not at the controller's next tick
+            # The stop goes out now, not at the controller's next tick.
+            self.drivetrain.preempt(self.clock.now(), out, sent)
         if ev is not None:
             self._record_transition(ev)
             self.journal.avoidance(jr.AvoidanceRecord(
@@ -613,68 +581,20 @@ class Runtime:
     # -- drivetrain
 
     def _drivetrain_tick(self, now: float) -> None:
+        dt, max_age = self.drivetrain, self.cfg.safety.wheels_max_age_s
         item = self.wheels.get()
-        if item is None or now - item.t > self.cfg.safety.wheels_max_age_s:
-            self._set_stale("controller", item is not None or self._never_came(
-                now, self.cfg.safety.wheels_max_age_s))
-            target = av.WheelTarget(0.0, 0.0, self._protective(), "stale:controller")
-        elif item.seq <= self._hold_until_seq:
-            # A preempted stop holds until the controller has seen it.
-            target = self._held if self._held is not None else item.value
-        else:
-            self._held = None
-            self._set_stale("controller", False)
-            target = item.value
+        was = dt.state.controller_stale
+        target = dt.select(item, now, item is None and self._never_came(now, max_age))
+        if dt.state.controller_stale != was:
+            self._log_stale("controller", dt.state.controller_stale)
         if self._shutdown.is_set():
-            target = av.WheelTarget(0.0, 0.0, self._protective(), "shutdown")
+            target = shutdown_target(dt.state, dt.limits)
         elif self._estop:
-            target = av.WheelTarget(0.0, 0.0, self._estop_decel(), "estop")
+            target = av.WheelTarget(0.0, 0.0, estop_decel(dt.state, dt.limits), "estop")
         elif self.safe_stop is not None:
-            target = av.WheelTarget(0.0, 0.0, self._protective(), f"safe_stop:{self.safe_stop}")
-        self._drive(now, target)
-
-    def _estop_decel(self) -> float:
-        speed = 0.5 * abs(self._cmd_left + self._cmd_right)
-        return math.inf if speed <= self.p.stability_speed else self.p.brake_decel
-
-    def _protective(self) -> float:
-        speed = 0.5 * abs(self._cmd_left + self._cmd_right)
-        return av.protective_decel(speed, self.p)
-
-    def _drive(self, now: float, target: av.WheelTarget, *, force: bool = False) -> None:
-        first = self._last_drive_t is None
-        dt = 0.0 if first else max(0.0, now - self._last_drive_t)  # type: ignore[operator]
-        self._last_drive_t = now
-        up = self.cfg.drivetrain.accel_mps2
-        down = target.max_decel
-        if first or down >= self.p.max_decel:
-            # The first command gets one period of slew, and so does a stop at the motors'
-            # own limit (or an instant one) even in the same instant as the last command:
-            # the motors cannot stop faster than they can, so asking early costs nothing.
-            dt = max(dt, 1.0 / self.cfg.rates.drivetrain_hz)
-        # else a braking ramp (gentler than the motors, to keep the ball upright) gets no
-        # step in the same instant: no time has passed, and a full period here doubled
-        # the braking step and could tumble the ball.
-        vmax = self.cfg.robot.max_wheel_speed_mps
-        left = _bounded(slew(self._cmd_left, target.left, up, down, dt), vmax)
-        right = _bounded(slew(self._cmd_right, target.right, up, down, dt), vmax)
-        # Cruising straight, the command does not change for seconds: re-sending it at
-        # 100 Hz only costs CPU and bandwidth. Send changes at once, repeats as a keepalive.
-        same = left == self._cmd_left and right == self._cmd_right
-        if same and not force and now - self._sent_t < self.cfg.drivetrain.keepalive_s:
-            return
-        self._cmd_left, self._cmd_right = left, right
-        self._cmd_seq += 1
-        self._sent_t = now
-        self.plant.command_wheels(
-            WheelCommand(now, self._cmd_seq, left, right, target.reason)
-        )
-
-    def _preempt(self, target: av.WheelTarget) -> None:
-        """Command the plant at once, bypassing the controller; hold until it catches up."""
-        self._hold_until_seq = self.wheels.statistics().sent
-        self._held = target
-        self._drive(self.clock.now(), target, force=True)
+            target = av.WheelTarget(0.0, 0.0, protective_decel(dt.state, dt.limits),
+                                    f"safe_stop:{self.safe_stop}")
+        dt.tick(now, target)
 
     # ------------------------------------------------------------------ safety
 
@@ -692,6 +612,9 @@ class Runtime:
         if stale == was:
             return
         self._stale[what] = stale
+        self._log_stale(what, stale)
+
+    def _log_stale(self, what: str, stale: bool) -> None:
         if stale:
             log.warning("%s: input stale: %s", self.cfg.robot_id, what)
         else:
@@ -733,7 +656,7 @@ class Runtime:
             parts.append("pose_jump")
         if self._conflicts:
             parts.append("conflict:" + ",".join(self._conflicts))
-        stale = sorted(k for k, v in self._stale.items() if v)
+        stale = self._stale_inputs()
         if stale:
             parts.append("stale:" + ",".join(stale))
         return ";".join(parts) or None
@@ -745,7 +668,7 @@ class Runtime:
             # Stale inputs matter while there is something to stop; a conflict or a
             # jump holds even an idle robot, so that no command starts it.
             latch = (self._pose_jump is not None or bool(self._conflicts)
-                     or self.mission_state == "active" or self._moving())
+                     or self.mission_state == "active" or self.drivetrain.state.moving)
             if self.safe_stop != problem and (self.safe_stop is not None or latch):
                 was, self.safe_stop = self.safe_stop, problem
                 self.journal.emit(jr.SafeStopped(now, problem, was))
@@ -762,5 +685,8 @@ class Runtime:
                             f"; resuming mission {self._mission_id}" if resuming else "")
                 self.safe_stop = None
 
-    def _moving(self) -> bool:
-        return abs(self._cmd_left) + abs(self._cmd_right) > 0.0
+    def _stale_inputs(self) -> list[str]:
+        names = [k for k, v in self._stale.items() if v]
+        if self.drivetrain.state.controller_stale:
+            names.append("controller")
+        return sorted(names)
