@@ -20,14 +20,14 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from typing import Any
 
 from virgort.config import VirgoConfig, with_overrides
 from virgort.control import avoidance as av
 from virgort.detector import Detector
 from virgort.errors import CommandError, ConfigError
-from virgort.messages import Detection, Pose
+from virgort.messages import Detection, MagSample, Pose
 from virgort.runtime import journal as jr
 from virgort.runtime.channels import Latest
 from virgort.runtime.clock import Clock
@@ -74,16 +74,6 @@ class Goal:
 POSE_JUMP_MARGIN_M = 0.02
 
 
-# Re-arm the protocol under a sustained flag when the slow mean of |ΔB| has grown by this
-# factor since the drive under the flag began: under eq. 6 (n = 3) about 4 mm closer
-# at 5 cm (docs/control.md, "A flag that stays up").
-_REARM_GROWTH = 1.3
-
-# Modes in which the stop-turn-go protocol is under way.
-_BUSY = frozenset({av.Mode.BRAKING, av.Mode.STOPPING, av.Mode.STOPPED, av.Mode.TURNING})
-_PROTOCOL = _BUSY | {av.Mode.DETOUR}
-
-
 class _Shutdown(Exception):
     """Raised inside the task group to end it on request."""
 
@@ -128,8 +118,7 @@ class Runtime:
         self._pose_jump: str | None = None  # latched until reset
         self._last_pose: tuple[int, float, Pose] | None = None  # seq, arrival, pose
         self.drivetrain = Drivetrain(plant, DriveLimits.from_config(cfg, self.p))
-        self._flagged = False
-        self._pending = False
+        self._watch = av.FlagWatch()  # the sensing task's
         self._hold_since: float | None = None
         self.journal = jr.Journal()
         self._shutdown = asyncio.Event()
@@ -331,7 +320,7 @@ class Runtime:
             },
             "wheels": {"left_mps": self.drivetrain.state.left,
                        "right_mps": self.drivetrain.state.right},
-            "obstacle_flag": self._flagged,
+            "obstacle_flag": self._watch.flagged,
             "avoidance_events": self.journal.avoidance_total,
             "link_ok": self.plant.link_ok(),
             "plant": None if plant is None else {
@@ -377,10 +366,6 @@ class Runtime:
         stats = self.stats["sensing"]
         last_seq = 0
         last_t: float | None = None
-        # Re-arming under a flag that stays up (no rising edge): a slow mean of |ΔB|
-        # while the robot drives, and its lowest value since the drive began.
-        slow: float | None = None
-        low: float | None = None
         while True:
             item = await self.ports.mag.wait_newer(last_seq)
             w0 = time.perf_counter()
@@ -389,39 +374,22 @@ class Runtime:
                 stats.record(max(0.0, (now - last_t) - stats.period), 0.0)
             last_t = now
             last_seq = item.seq
-            pose_item = self.ports.pose.peek()
-            v = None if pose_item is None else pose_item.value.v
-            det = self.detector.update(item.value, v)
-            self.detection.send(det)
-            rising = det.flagged and not self._flagged
-            self._flagged = det.flagged
-            mode = self.avoid.peek().value.mode  # type: ignore[union-attr]
-            if rising:
-                self._record_detection(now, det)
-                # An obstacle seen while the protocol is already busy with one (braking,
-                # stopping, turning) is the same one; any other stays pending until the
-                # protocol can take it (e.g. after an e-stop is reset, or a goto arrives).
-                self._pending = mode not in _BUSY
-            if not det.flagged:
-                self._pending = False
-            # A flag that stays up has no rising edge: if, while the robot drives on
-            # under it (TRACKING, DETOUR), |ΔB| keeps growing, i.e. the eq. 6 distance
-            # keeps shrinking, the robot is closing on what it flags: take it again.
-            driving = (det.flagged and not self._pending and v is not None
-                       and v > self.p.stopped_speed
-                       and mode in (av.Mode.TRACKING, av.Mode.DETOUR))
-            if driving:
-                slow = det.magnitude if slow is None else slow + (det.magnitude - slow) / 16
-                low = slow if low is None else min(low, slow)
-                if (slow >= _REARM_GROWTH * low
-                        and abs(det.alpha) <= math.radians(self.cfg.detector.frontal_sector_deg)):
-                    self._pending = True
-                    self._record_detection(now, det)
-            else:
-                slow = low = None
-            if det.flagged and self._pending:
-                self._on_obstacle(now, det)
+            self._on_sample(now, item.value)
             stats.record_exec(time.perf_counter() - w0)
+
+    def _on_sample(self, now: float, sample: MagSample) -> None:
+        pose_item = self.ports.pose.peek()
+        v = None if pose_item is None else pose_item.value.v
+        det = self.detector.update(sample, v)
+        self.detection.send(det)
+        mode = self.avoid.peek().value.mode  # type: ignore[union-attr]
+        frontal = math.radians(self.cfg.detector.frontal_sector_deg)
+        self._watch, new = av.watch_flag(self._watch, det.flagged, det.magnitude, det.alpha,
+                                         v, mode, self.p, frontal)
+        if new:
+            self._record_detection(now, det)
+        if det.flagged and self._watch.pending:
+            self._on_obstacle(now, det)
 
     def _record_detection(self, now: float, det: Detection) -> None:
         pose_item = self.ports.pose.peek()
@@ -442,7 +410,7 @@ class Runtime:
         new, out, ev = av.on_detection(state.value, now, pose_item.value, det.alpha, self.p)
         if out is None:
             return
-        self._pending = False
+        self._watch = av.obstacle_taken(self._watch)
         self.avoid.send(new)
         sent = self.wheels.statistics().sent
         if out.max_decel < self.p.max_decel and self.drivetrain.state.last_t == now:
@@ -477,13 +445,10 @@ class Runtime:
         self._index = 0
         self.mission_state = "active" if self._mission else "idle"
         self._paused = False
-        mode = self.avoid.peek().value.mode  # type: ignore[union-attr]
-        if mode not in _PROTOCOL or not self._flagged:
-            # A stop-turn-go whose obstacle is no longer sensed may be dropped: if
-            # it is still there, the flag rises again and the protocol restarts.
-            self.avoid.send(av.AvoidState(mode=av.Mode.IDLE, since=now), t=now)
-        # else: the obstacle is still sensed, so the stop-turn-go in progress
-        # finishes first, then the robot heads for the new goal from where it is.
+        fresh = av.on_new_goal(self.avoid.peek().value, now,  # type: ignore[union-attr]
+                               self._watch.flagged)
+        if fresh is not None:
+            self.avoid.send(fresh, t=now)
         self.journal.emit(jr.MissionStarted(self.clock.now(), self._mission_id,
                                             len(self._mission)))
         return self._mission_id
@@ -550,13 +515,9 @@ class Runtime:
         waiting = [name for name, ok in (("sensor", mag is not None),
                                          ("link", self._link_seen)) if not ok]
         hold = self._estop or self._paused or self.safe_stop is not None or bool(waiting)
-        if hold and self._hold_since is None:
-            self._hold_since = now
-        elif not hold and self._hold_since is not None:
-            # The protocol's timers (detour timeout) count driving time, not holding.
-            held = now - self._hold_since
-            self._hold_since = None
-            state = replace(state, since=state.since + held)
+        self._hold_since, shifted = av.track_hold(state, self._hold_since, hold, now)
+        if shifted is not None:
+            state = shifted
             self.avoid.send(state)
         if hold or goal is None:
             if goal is None and state.mode is not av.Mode.IDLE:
