@@ -4,14 +4,16 @@ form, the drivetrain's target choice and slew, the mission, the safety holds."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import pytest
 
 from virgort.control import avoidance as av
-from virgort.messages import WheelCommand
+from virgort.messages import Pose, WheelCommand
 from virgort.runtime import drivetrain as dr
 from virgort.runtime import journal as jr
+from virgort.runtime import mission as ms
 from virgort.runtime.channels import Stamped
 from virgort.runtime.clock import LoopClock, run_virtual
 
@@ -211,3 +213,54 @@ def test_brake_to_stop_ramps_then_zeroes() -> None:
     assert ramp[-2] > 0.04 >= ramp[-1] > 0.04 - 0.0015 - 1e-9
     assert (lefts[-1], rec.commands[-1].reason) == (0.0, "shutdown")
     assert [c.seq for c in rec.commands] == list(range(8, 8 + len(rec.commands)))
+
+
+# --------------------------------------------------------------------------- mission
+
+TWO = ((0.5, 0.0), (1.0, 0.0))
+
+
+def _pose(x: float, y: float = 0.0) -> Pose:
+    return Pose(t=0.0, seq=0, x=x, y=y, yaw=0.0, v=0.0, omega=0.0)
+
+
+def test_mission_apply_and_goal() -> None:
+    """A new mission gets the next id and starts at its first waypoint; an empty one is
+    idle; the goal is the current waypoint, final at the last, none unless active."""
+    m = ms.apply(ms.MissionState(id=3), TWO)
+    assert (m.id, m.index, m.outcome) == (4, 0, "active")
+    assert m.goal() == ms.Goal(0.5, 0.0, 0, False, 4)
+    assert replace(m, index=1).goal() == ms.Goal(1.0, 0.0, 1, True, 4)
+    assert replace(m, outcome=ms.MissionOutcome.REACHED).goal() is None
+    empty = ms.apply(m, ())
+    assert (empty.id, empty.outcome, empty.goal()) == (5, ms.MissionOutcome.IDLE, None)
+
+
+_ACTIVE2 = ms.MissionState(TWO, 1, 0, ms.MissionOutcome.ACTIVE)
+_ACTIVE1 = ms.MissionState(TWO[:1], 1, 0, ms.MissionOutcome.ACTIVE)
+
+# (state, pose, mode, tumbled) → (outcome, index, event types)
+ADVANCE: list[tuple[ms.MissionState, Pose | None, av.Mode, bool,
+                    tuple[str, int, tuple[str, ...]]]] = [
+    (ms.MissionState(), _pose(0.5), av.Mode.TRACKING, True, ("idle", 0, ())),
+    (_ACTIVE2, _pose(0.0), av.Mode.TRACKING, True, ("failed", 0, ("mission_failed",))),
+    (_ACTIVE1, _pose(0.5), av.Mode.DONE, False, ("reached", 0, ("mission_reached",))),
+    (_ACTIVE2, _pose(0.5), av.Mode.DONE, False, ("active", 0, ())),
+    (_ACTIVE2, _pose(0.47), av.Mode.TRACKING, False, ("active", 1, ("waypoint_reached",))),
+    (_ACTIVE2, _pose(0.4), av.Mode.TRACKING, False, ("active", 0, ())),
+    (_ACTIVE2, _pose(0.5), av.Mode.DETOUR, False, ("active", 0, ())),
+    (replace(_ACTIVE2, index=1), _pose(1.0), av.Mode.TRACKING, False, ("active", 1, ())),
+    (_ACTIVE2, None, av.Mode.TRACKING, False, ("active", 0, ())),
+    (replace(_ACTIVE1, outcome=ms.MissionOutcome.REACHED), _pose(0.5), av.Mode.DONE, True,
+     ("reached", 0, ())),
+]
+
+
+@pytest.mark.parametrize(("state", "pose", "mode", "tumbled", "want"), ADVANCE)
+def test_mission_advance(state: ms.MissionState, pose: Pose | None, mode: av.Mode,
+                         tumbled: bool, want: tuple[str, int, tuple[str, ...]]) -> None:
+    """A tumble fails an active mission; DONE at the final waypoint reaches it; tracking
+    within the zone (5 cm here) of an earlier waypoint moves on; nothing else does."""
+    new, events = ms.advance(state, 2.0, pose, mode, tumbled, 0.05)
+    assert (new.outcome.value, new.index, tuple(e.kind.value for e in events)) == want
+    assert all(e.t == 2.0 for e in events)

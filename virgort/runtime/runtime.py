@@ -20,7 +20,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from typing import Any
 
 from virgort.config import VirgoConfig, with_overrides
@@ -29,6 +29,7 @@ from virgort.detector import Detector
 from virgort.errors import CommandError, ConfigError
 from virgort.messages import Detection, MagSample, Pose
 from virgort.runtime import journal as jr
+from virgort.runtime import mission as ms
 from virgort.runtime.channels import Latest
 from virgort.runtime.clock import Clock
 from virgort.runtime.drivetrain import (
@@ -39,6 +40,7 @@ from virgort.runtime.drivetrain import (
     protective_decel,
     shutdown_target,
 )
+from virgort.runtime.mission import Goal, MissionOutcome
 from virgort.runtime.plant import Plant, PlantPorts
 from virgort.runtime.stats import LoopStats
 
@@ -56,17 +58,6 @@ RUNTIME_PARAMS = (
     "detector.threshold_ut",
     "detector.release_ut",
 )
-
-
-@dataclass(frozen=True, slots=True)
-class Goal:
-    """What the commander asks the controller to reach."""
-
-    x: float
-    y: float
-    index: int
-    final: bool
-    mission: int
 
 
 # A pose farther than the robot can move since the last one (a restarted or a second
@@ -100,11 +91,7 @@ class Runtime:
         }
         self.p = av.AvoidParams.from_config(cfg)
         self.detector = Detector(cfg.detector)
-        # Mission (owned by the commander task).
-        self._mission: list[tuple[float, float]] = []
-        self._mission_id = 0
-        self._index = 0
-        self.mission_state = "idle"  # idle | active | reached | failed
+        self.mission = ms.MissionState()
         self._paused = False
         self._estop = False
         # Safety.
@@ -265,6 +252,10 @@ class Runtime:
         for s in self.stats.values():
             s.reset()
 
+    @property
+    def mission_state(self) -> MissionOutcome:
+        return self.mission.outcome
+
     def add_event_listener(self, fn: Callable[[dict[str, Any]], None]) -> None:
         self.journal.add_listener(fn)
 
@@ -301,10 +292,10 @@ class Runtime:
             "avoid_mode": avoid_mode,
             "hold": self.hold_reason(),
             "mission": {
-                "state": self.mission_state,
-                "id": self._mission_id,
-                "index": self._index,
-                "waypoints": len(self._mission),
+                "state": self.mission.outcome.value,
+                "id": self.mission.id,
+                "index": self.mission.index,
+                "waypoints": len(self.mission.points),
                 "goal": None if goal is None or goal.value is None
                 else [goal.value.x, goal.value.y],
             },
@@ -440,44 +431,29 @@ class Runtime:
             now = self.clock.now()
         except RuntimeError:  # built and given a mission before the loop runs
             now = 0.0
-        self._mission = list(points)
-        self._mission_id += 1
-        self._index = 0
-        self.mission_state = "active" if self._mission else "idle"
+        self.mission = ms.apply(self.mission, points)
         self._paused = False
         fresh = av.on_new_goal(self.avoid.peek().value, now,  # type: ignore[union-attr]
                                self._watch.flagged)
         if fresh is not None:
             self.avoid.send(fresh, t=now)
-        self.journal.emit(jr.MissionStarted(self.clock.now(), self._mission_id,
-                                            len(self._mission)))
-        return self._mission_id
+        self.journal.emit(jr.MissionStarted(self.clock.now(), self.mission.id,
+                                            len(self.mission.points)))
+        return self.mission.id
 
     def _commander_tick(self, now: float) -> None:
         plant = self.ports.status.peek()
-        if plant is not None and plant.value.tumbled and self.mission_state == "active":
-            self.mission_state = "failed"
-            self.journal.emit(jr.MissionFailed(now, "tumbled"))
-        state = self.avoid.peek()
-        assert state is not None
-        if self.mission_state == "active":
-            pose = self.ports.pose.peek()
-            if state.value.mode is av.Mode.DONE and self._index == len(self._mission) - 1:
-                self.mission_state = "reached"
-                self.journal.emit(jr.MissionReached(now, self._index))
-            elif pose is not None and self._index < len(self._mission) - 1:
-                x, y = self._mission[self._index]
-                near = math.hypot(pose.value.x - x, pose.value.y - y)
-                tracking = state.value.mode is av.Mode.TRACKING
-                if tracking and near <= self.cfg.controller.waypoint_zone_m:
-                    self._index += 1
-                    self.journal.emit(jr.WaypointReached(now, self._index - 1))
-        goal = None
-        if self.mission_state == "active":
-            x, y = self._mission[self._index]
-            final = self._index == len(self._mission) - 1
-            goal = Goal(x, y, self._index, final, self._mission_id)
-        self.goal.send(goal)
+        tumbled = plant is not None and plant.value.tumbled
+        mode = self.avoid.peek().value.mode  # type: ignore[union-attr]
+        # (the pose is read only while it can matter: a read may take a posted pose)
+        item = (self.ports.pose.peek() if self.mission.outcome is MissionOutcome.ACTIVE
+                and not tumbled else None)
+        pose = None if item is None else item.value
+        self.mission, events = ms.advance(self.mission, now, pose, mode, tumbled,
+                                          self.cfg.controller.waypoint_zone_m)
+        for ev in events:
+            self.journal.emit(ev)
+        self.goal.send(self.mission.goal())
 
     # -- controller
 
@@ -629,7 +605,8 @@ class Runtime:
             # Stale inputs matter while there is something to stop; a conflict or a
             # jump holds even an idle robot, so that no command starts it.
             latch = (self._pose_jump is not None or bool(self._conflicts)
-                     or self.mission_state == "active" or self.drivetrain.state.moving)
+                     or self.mission.outcome is MissionOutcome.ACTIVE
+                     or self.drivetrain.state.moving)
             if self.safe_stop != problem and (self.safe_stop is not None or latch):
                 was, self.safe_stop = self.safe_stop, problem
                 self.journal.emit(jr.SafeStopped(now, problem, was))
@@ -640,10 +617,10 @@ class Runtime:
                 self._fresh_since = now
             elif now - self._fresh_since >= self.cfg.safety.recover_s:
                 self.journal.emit(jr.Recovered(now, self.safe_stop))
-                resuming = self.mission_state == "active" and not self._paused
+                resuming = self.mission.outcome is MissionOutcome.ACTIVE and not self._paused
                 log.warning("%s: recovered from safe stop (%s): inputs fresh for %.2f s%s",
                             self.cfg.robot_id, self.safe_stop, self.cfg.safety.recover_s,
-                            f"; resuming mission {self._mission_id}" if resuming else "")
+                            f"; resuming mission {self.mission.id}" if resuming else "")
                 self.safe_stop = None
 
     def _stale_inputs(self) -> list[str]:
