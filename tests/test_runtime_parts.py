@@ -10,12 +10,15 @@ from typing import Any
 import pytest
 
 from virgort.control import avoidance as av
-from virgort.messages import Pose, WheelCommand
+from virgort.errors import CommandError
+from virgort.messages import PlantStatus, Pose, WheelCommand
 from virgort.runtime import drivetrain as dr
 from virgort.runtime import journal as jr
 from virgort.runtime import mission as ms
+from virgort.runtime import safety as sf
 from virgort.runtime.channels import Stamped
 from virgort.runtime.clock import LoopClock, run_virtual
+from virgort.runtime.status import HeldMode, MissionStatus, RuntimeStatus
 
 # --------------------------------------------------------------------------- journal
 
@@ -264,3 +267,161 @@ def test_mission_advance(state: ms.MissionState, pose: Pose | None, mode: av.Mod
     new, events = ms.advance(state, 2.0, pose, mode, tumbled, 0.05)
     assert (new.outcome.value, new.index, tuple(e.kind.value for e in events)) == want
     assert all(e.t == 2.0 for e in events)
+
+
+# --------------------------------------------------------------------------- safety
+
+_STOP = sf.StopReason(stale=("pose",))
+
+# (latches, stop, shutting down, waiting) → (kind, reason) or None
+HOLD: list[tuple[sf.Latches, sf.StopReason | None, bool, tuple[str, ...],
+                 tuple[str, str] | None]] = [
+    (sf.Latches(), None, False, (), None),
+    (sf.Latches(), None, False, ("sensor", "link"), ("waiting", "waiting:sensor,link")),
+    (sf.Latches(paused=True), None, False, ("link",), ("paused", "paused")),
+    (sf.Latches(paused=True), _STOP, False, (), ("safe_stop", "safe_stop:stale:pose")),
+    (sf.Latches(estop=True, paused=True), _STOP, False, (), ("estop", "estop")),
+    (sf.Latches(estop=True), _STOP, True, (), ("shutdown", "shutdown")),
+]
+
+
+@pytest.mark.parametrize(("latches", "stop", "shutting", "waiting", "want"), HOLD)
+def test_hold_precedence(latches: sf.Latches, stop: sf.StopReason | None, shutting: bool,
+                         waiting: tuple[str, ...], want: tuple[str, str] | None) -> None:
+    """One precedence: shutdown > e-stop > safe stop > pause > waiting for inputs."""
+    h = sf.hold(latches, stop, shutting_down=shutting, waiting=waiting)
+    assert (None if h is None else (h.kind.value, h.reason)) == want
+
+
+def test_stop_reason_names_and_kinds() -> None:
+    """The wire name lists a jump, then conflicts, then stale inputs; kinds in order."""
+    r = sf.StopReason(True, ("runtime", "plant"), ("pose", "sensor"))
+    assert str(r) == "pose_jump;conflict:runtime,plant;stale:pose,sensor"
+    assert r.kinds == (sf.SafeStopKind.POSE_JUMP, sf.SafeStopKind.CONFLICT,
+                       sf.SafeStopKind.STALE)
+    assert str(sf.StopReason(stale=("goal",))) == "stale:goal"
+
+
+LIMITS = sf.SafetyLimits(pose_max_age=0.2, sensor_max_age=0.2, target_max_age=0.5,
+                         startup_grace=2.0, recover=0.5, max_wheel_speed=0.3)
+_STARTED = sf.SafetyState(started_at=0.0)
+
+
+def _inputs(now: float, *, pose_t: float | None = None, mag_t: float | None = None,
+            goal_t: float | None = None, link: bool = False, conflicts: tuple[str, ...] = (),
+            controller_stale: bool = False, active: bool = False, moving: bool = False,
+            pose: Pose | None = None, seq: int = 1) -> sf.Inputs:
+    item = None if pose_t is None else Stamped(pose or _pose(0.0), pose_t, seq)
+    return sf.Inputs(now, item, mag_t, goal_t, link, conflicts, controller_stale, active,
+                     moving)
+
+
+_FRESH = {"pose_t": 0.95, "mag_t": 0.95, "goal_t": 0.95, "link": True}
+
+# (state, inputs) → (stale, stop name, event types)
+ASSESS: list[tuple[sf.SafetyState, sf.Inputs, tuple[tuple[str, ...], str | None,
+                                                    tuple[str, ...]]]] = [
+    # within the start-up grace, nothing has come yet: nothing is stale
+    (_STARTED, _inputs(1.0), ((), None, ())),
+    # after it, everything is; an idle, still robot is not stopped for that
+    (_STARTED, _inputs(3.0), (("goal", "link", "pose", "sensor"), None, ())),
+    (_STARTED, _inputs(3.0, active=True),
+     (("goal", "link", "pose", "sensor"), "stale:goal,link,pose,sensor", ("safe_stop",))),
+    # once one input came, the others are held to their own ages from then
+    (replace(_STARTED, first_input_t=0.4), _inputs(1.0, pose_t=0.95, link=True, moving=True),
+     (("goal", "sensor"), "stale:goal,sensor", ("safe_stop",))),
+    (_STARTED, _inputs(1.0, **{**_FRESH, "pose_t": 0.7}, active=True),
+     (("pose",), "stale:pose", ("safe_stop",))),
+    # the drivetrain's verdict on the controller joins the stale inputs
+    (_STARTED, _inputs(1.0, **_FRESH, controller_stale=True, moving=True),
+     ((), "stale:controller", ("safe_stop",))),
+    # a conflict holds even an idle robot
+    (_STARTED, _inputs(1.0, **_FRESH, conflicts=("runtime",)),
+     ((), "conflict:runtime", ("safe_stop",))),
+    # all fresh again: the recovery clock starts, then after recover_s the stop lifts
+    (replace(_STARTED, stop=_STOP), _inputs(1.0, **_FRESH), ((), "stale:pose", ())),
+    (replace(_STARTED, stop=_STOP, fresh_since=0.6), _inputs(1.0, **_FRESH),
+     ((), "stale:pose", ())),
+    (replace(_STARTED, stop=_STOP, fresh_since=0.5), _inputs(1.0, **_FRESH),
+     ((), None, ("recovered",))),
+]
+
+
+@pytest.mark.parametrize(("state", "inputs", "want"), ASSESS)
+def test_assess(state: sf.SafetyState, inputs: sf.Inputs,
+                want: tuple[tuple[str, ...], str | None, tuple[str, ...]]) -> None:
+    """Input ages against their limits (with the start-up grace), and the safe stop:
+    latched while there is something to stop (or always, for a conflict or a jump),
+    lifted after `recover_s` of fresh inputs."""
+    new, events = sf.assess(state, inputs, LIMITS)
+    got = (tuple(sorted(new.stale)), None if new.stop is None else str(new.stop),
+           tuple(e.kind.value for e in events))
+    assert got == want
+
+
+def test_pose_jump_latches_until_cleared() -> None:
+    """A pose farther than 1.5 × the wheel speed limit × the gap + 2 cm from the last is
+    a jump: held even idle, until `cleared` (a reset); other stops survive a reset."""
+    s0 = replace(_STARTED, last_pose=(1, 1.0, _pose(0.0)))
+    s1, ev = sf.assess(s0, _inputs(1.1, **{**_FRESH, "pose_t": 1.1}, pose=_pose(0.5), seq=2),
+                       LIMITS)
+    assert s1.pose_jump == "pose jumped 50.0 cm in 0.100 s (at most 6.5 cm possible)"
+    assert (str(s1.stop), [e.kind.value for e in ev]) == ("pose_jump", ["safe_stop"])
+    ok, _ = sf.assess(s0, _inputs(1.1, **{**_FRESH, "pose_t": 1.1}, pose=_pose(0.06), seq=2),
+                      LIMITS)
+    assert ok.pose_jump is None and ok.stop is None
+    assert sf.cleared(s1, False).stop is None and sf.cleared(s1, False).pose_jump is None
+    assert str(sf.cleared(s1, True).stop) == "pose_jump"  # the controller is still stale
+
+
+def test_health_notes_and_refusals() -> None:
+    """The log names what changed; a motion command is refused while e-stopped or held."""
+    old = sf.SafetyState(stale=frozenset({"pose"}), conflicts=("runtime",))
+    new = sf.SafetyState(stale=frozenset({"link"}))
+    assert sf.health_notes(old, new) == ("input ok again: pose", "input stale: link",
+                                         "conflict gone (was runtime)")
+    assert sf.waiting(False, True) == ("sensor",)
+    sf.refuse_motion(sf.Latches(paused=True), None)
+    with pytest.raises(CommandError) as e:
+        sf.refuse_motion(sf.Latches(estop=True), None)
+    assert e.value.code == "estopped"
+    with pytest.raises(CommandError) as e:
+        sf.refuse_motion(sf.Latches(), "plant link down")
+    assert e.value.code == "held"
+
+
+# --------------------------------------------------------------------------- status
+
+
+def test_status_wire_form() -> None:
+    """`RuntimeStatus.as_dict()` is the runtime/status body: these keys in this order,
+    enums as their strings, degrees only here, lists for tuples."""
+    st = RuntimeStatus(
+        robot="r1", t=1.5, running=True, mode=HeldMode.SAFE_STOP, avoid_mode=av.Mode.DETOUR,
+        hold="safe_stop:stale:pose",
+        mission=MissionStatus.of(ms.MissionState(TWO, 2, 1, ms.MissionOutcome.ACTIVE),
+                                 ms.Goal(1.0, 0.0, 1, True, 2)),
+        paused=True, estop=False, safe_stop="stale:pose", stale=("pose",), conflicts=(),
+        pose=Pose(t=1.0, seq=3, x=0.1, y=0.2, yaw=math.pi / 2, v=0.01, omega=0.0),
+        pose_age=0.5, wheels=(0.0, 0.0), obstacle_flag=False, avoidance_events=1,
+        link_ok=True, plant=PlantStatus(t=1.0, seq=1, faults=("x",), counters={"n": 1}),
+        tasks={}, channels={})
+    assert st.as_dict() == {
+        "robot": "r1", "t": 1.5, "running": True, "mode": "safe_stop",
+        "avoid_mode": "detour", "hold": "safe_stop:stale:pose",
+        "mission": {"state": "active", "id": 2, "index": 1, "waypoints": 2,
+                    "goal": [1.0, 0.0]},
+        "paused": True, "estop": False, "safe_stop": "stale:pose", "stale": ["pose"],
+        "conflicts": [],
+        "pose": {"x_m": 0.1, "y_m": 0.2, "yaw_deg": 90.0, "v_mps": 0.01, "age_s": 0.5},
+        "wheels": {"left_mps": 0.0, "right_mps": 0.0}, "obstacle_flag": False,
+        "avoidance_events": 1, "link_ok": True,
+        "plant": {"tumbled": False, "contact": False, "watchdog_stopped": False,
+                  "faults": ["x"], "counters": {"n": 1}},
+        "tasks": {}, "channels": {},
+    }
+    assert list(st.as_dict()) == ["robot", "t", "running", "mode", "avoid_mode", "hold",
+                                  "mission", "paused", "estop", "safe_stop", "stale",
+                                  "conflicts", "pose", "wheels", "obstacle_flag",
+                                  "avoidance_events", "link_ok", "plant", "tasks", "channels"]
+    assert type(st.as_dict()["mode"]) is str and type(st.as_dict()["mission"]["state"]) is str

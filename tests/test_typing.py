@@ -29,6 +29,10 @@ STRICT_MODULES = (
     "virgort.units", "virgort.magnetics.*", "virgort.serial.protocol",
     "virgort.transport.codec", "virgort.sim.geometry", "virgort.sim.field",
     "virgort.sim.ball", "virgort.sim.contacts", "virgort.sim.robot", "virgort.sim.world",
+    # the runtime's records and pure steps (issue 11, R1)
+    "virgort.runtime.journal", "virgort.runtime.drivetrain", "virgort.runtime.mission",
+    "virgort.runtime.safety", "virgort.runtime.status", "virgort.runtime.params",
+    "virgort.runtime.loops",
 )
 
 

@@ -20,6 +20,7 @@ from virgort.messages import WheelCommand
 from virgort.runtime.channels import Stamped
 from virgort.runtime.clock import Clock
 from virgort.runtime.plant import Plant
+from virgort.runtime.safety import Hold, HoldKind
 
 log = logging.getLogger("virgort.runtime")
 
@@ -96,6 +97,21 @@ def shutdown_target(state: DriveState, limits: DriveLimits) -> av.WheelTarget:
     return av.WheelTarget(0.0, 0.0, protective_decel(state, limits), SHUTDOWN)
 
 
+def enforce(state: DriveState, limits: DriveLimits, hold: Hold | None,
+            target: av.WheelTarget) -> av.WheelTarget:
+    """The holds the drivetrain enforces itself, over whatever the controller asked:
+    shutdown, e-stop, safe stop (a pause and waiting for inputs are the controller's)."""
+    if hold is None:
+        return target
+    if hold.kind is HoldKind.SHUTDOWN:
+        return shutdown_target(state, limits)
+    if hold.kind is HoldKind.ESTOP:
+        return av.WheelTarget(0.0, 0.0, estop_decel(state, limits), "estop")
+    if hold.kind is HoldKind.SAFE_STOP:
+        return av.WheelTarget(0.0, 0.0, protective_decel(state, limits), hold.reason)
+    return target
+
+
 def select(
     state: DriveState, item: Stamped[av.WheelTarget] | None, now: float,
     limits: DriveLimits, overdue: bool,
@@ -166,6 +182,9 @@ class Drivetrain:
         self.state, target = select(self.state, item, now, self.limits, overdue)
         return target
 
+    def enforce(self, hold: Hold | None, target: av.WheelTarget) -> av.WheelTarget:
+        return enforce(self.state, self.limits, hold, target)
+
     def hold(self, target: av.WheelTarget, until_seq: int) -> None:
         """Hold `target` until the controller's output has moved past `until_seq`."""
         self.state = replace(self.state, hold_until_seq=until_seq, held=target)
@@ -174,6 +193,17 @@ class Drivetrain:
         """Command `target` at once, bypassing the controller; hold it until it catches up."""
         self.hold(target, until_seq)
         self.tick(now, target, force=True)
+
+    def interrupt(self, sensed: float, now: float, target: av.WheelTarget,
+                  until_seq: int) -> None:
+        """The protocol's stop for an obstacle sensed at `sensed`: out at once (`preempt`),
+        except a braking ramp when the tick has already stepped at that instant: a second
+        step then would double the deceleration within one physics step (0.3 m/s² each
+        in the sim, tumble at 0.5), so the ramp is held for the next tick (≤ a period)."""
+        if target.max_decel < self.limits.avoid.max_decel and self.state.last_t == sensed:
+            self.hold(target, until_seq)
+        else:
+            self.preempt(now, target, until_seq)
 
     def stop_now(self, clock: Clock, reason: str) -> None:
         """Zero at once, whatever the speed: the last word of every exit."""
@@ -185,6 +215,13 @@ class Drivetrain:
                                                     reason))
         except Exception:  # the last word must not hide the error that brought us here
             log.exception("could not command the final stop")
+
+    async def wait_stopped(self, clock: Clock) -> None:
+        """While the tasks run: wait until the ticks have braked the wheels to zero,
+        at most the brake time from the commanded speed."""
+        deadline = clock.now() + brake_time(self.state, self.limits)
+        while self.state.moving and clock.now() < deadline:
+            await clock.sleep(self.limits.period)
 
     async def brake_to_stop(self, clock: Clock) -> None:
         """After the tasks have ended: ramp down at the safe deceleration while above the

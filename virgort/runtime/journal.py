@@ -16,6 +16,7 @@ from dataclasses import dataclass, fields, replace
 from typing import Any, ClassVar
 
 from virgort.control.avoidance import Transition
+from virgort.messages import Detection, Pose
 
 log = logging.getLogger("virgort.runtime")
 
@@ -174,6 +175,11 @@ class DetectionRecord:
     x: float | None
     y: float | None
 
+    @classmethod
+    def of(cls, t: float, det: Detection, pose: Pose | None) -> DetectionRecord:
+        return cls(t, det.alpha, det.magnitude, det.distance,
+                   None if pose is None else pose.x, None if pose is None else pose.y)
+
     def as_dict(self) -> dict[str, Any]:
         return {
             "t_s": round(self.t, 4), "alpha_deg": round(math.degrees(self.alpha), 2),
@@ -195,6 +201,12 @@ class AvoidanceRecord:
     x: float
     y: float
     intermediate: tuple[float, float] | None = None
+
+    @classmethod
+    def of(cls, t: float, alpha: float, ev: Transition, pose: Pose) -> AvoidanceRecord:
+        """From the protocol's entering transition, with the pose at detection."""
+        return cls(t, alpha, ev.turn, ev.speed_at_detection_mps, bool(ev.braked),
+                   pose.x, pose.y)
 
     def as_dict(self) -> dict[str, Any]:
         return {
