@@ -7,13 +7,14 @@
                  targets (pure pursuit, protocol);
 - drivetrain   — wheel targets → acceleration/deceleration limits → the plant.
 
-Each piece of state is a frozen record changed by pure steps, with its writers named in
-docs/architecture.md. Channels have one writer each, except the protocol's state: the
+Each piece of state is a frozen record changed by pure steps, its writers named in
+docs/architecture.md. Commands change the latches, the mission and (reset) the safety
+record at once, on the loop (an e-stop also preempts the drivetrain); besides them each
+record has one task as its writer, but the drivetrain's: its task, and the stop that the
+sensing path sends at once. Channels have one writer each but the protocol's state: the
 sensing path, the controller and a new mission each update it in one synchronous pure
-step (no await in between, so no update is interleaved). Commands change the latches
-and the mission at once, on the loop. The one record with two writers by design is the
-drivetrain's: its task, and the stop that the sensing path (or an e-stop) sends at once.
-A stale input brings a controlled stop; every way out of `run()` leaves the wheels at zero.
+step (no await in between, so no update is interleaved). A stale input brings a
+controlled stop; every way out of `run()` leaves the wheels at zero.
 """
 
 from __future__ import annotations

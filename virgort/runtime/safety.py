@@ -2,11 +2,12 @@
 robot is held.
 
 `Latches` (e-stop, pause) is written by the commands only. `SafetyState` is written by
-the controller task only, through the pure `assess`: input ages against their limits,
-the plant link, conflicting peers, a pose that jumped, and from those the safe stop
-(`StopReason`) with its recovery. `hold` is the one precedence of the reasons to hold
-the robot, which the controller, the drivetrain, `status()` and the command checks
-each read a prefix of.
+the controller task through the pure `assess` (input ages against their limits, the
+plant link, conflicting peers, a pose that jumped, and from those the safe stop,
+`StopReason`, with its recovery), by a reset through `cleared`, and by `run()` once,
+with its start time. `hold` is the one precedence of the reasons to hold the robot;
+the controller, the drivetrain (the first three kinds), `status()` and the command
+checks all read it.
 """
 
 from __future__ import annotations
