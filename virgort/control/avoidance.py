@@ -402,6 +402,9 @@ def watch_flag(
         low = slow if watch.low is None else min(watch.low, slow)
         if slow >= REARM_GROWTH * low and abs(alpha) <= frontal:
             pending = new = True
+    if (flagged is watch.flagged and pending is watch.pending and slow is None
+            and watch.slow is None and watch.low is None):
+        return watch, new  # unchanged (most samples): no new record
     return FlagWatch(flagged, pending, slow, low), new
 
 

@@ -378,7 +378,7 @@ class Runtime:
         self.safety, events = sf.assess(old, inputs, self._tuning.safety)
         for note in sf.health_notes(old, self.safety):
             log.warning("%s: %s", self.cfg.robot_id, note)
-        resuming = (self.mission.id if self.mission.outcome is MissionOutcome.ACTIVE
+        resuming = (self.mission.id if events and self.mission.outcome is MissionOutcome.ACTIVE
                     and not self.latches.paused else None)
         for ev in events:
             self.journal.emit(ev)
@@ -396,4 +396,4 @@ class Runtime:
             log.warning("%s: input %s: controller", self.cfg.robot_id,
                         "stale" if dt.state.controller_stale else "ok again")
         hold = sf.hold(self.latches, self.safety.stop, shutting_down=self._shutdown.is_set())
-        dt.tick(now, dt.enforce(hold, target))
+        dt.tick(now, target if hold is None else dt.enforce(hold, target))

@@ -15,6 +15,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 from virgort.config import VirgoConfig
 from virgort.errors import CommandError
@@ -118,9 +119,9 @@ class SafetyLimits:
                    s.startup_grace_s, s.recover_s, cfg.robot.max_wheel_speed_mps)
 
 
-@dataclass(frozen=True, slots=True)
-class Inputs:
-    """What the controller task read this cycle (arrival times on the runtime's clock)."""
+class Inputs(NamedTuple):
+    """What the controller task read this cycle (arrival times on the runtime's clock;
+    a tuple, not a frozen dataclass: built every cycle, and this is several times faster)."""
 
     now: float
     pose: Stamped[Pose] | None
@@ -151,23 +152,26 @@ def never_came(state: SafetyState, now: float, max_age: float, limits: SafetyLim
     """Is an input that has not arrived yet overdue? After the start-up grace, yes;
     and once any other input has arrived, it is held to its own maximum age from
     then (a dead sensor beside a live pose is not given the whole grace)."""
-    start = state.started_at if state.started_at is not None else now
+    return _overdue(state.started_at, state.first_input_t, now, max_age, limits)
+
+
+def _overdue(started_at: float | None, first: float | None, now: float, max_age: float,
+             limits: SafetyLimits) -> bool:
+    start = started_at if started_at is not None else now
     if now - start > limits.startup_grace:
         return True
-    return state.first_input_t is not None and now - state.first_input_t > max_age
+    return first is not None and now - first > max_age
 
 
 def problem(state: SafetyState, controller_stale: bool) -> StopReason | None:
     """What the inputs say is wrong now (for the safe stop's name), or None."""
+    if state.pose_jump is None and not state.conflicts and not state.stale \
+            and not controller_stale:
+        return None
     stale = sorted(state.stale | {"controller"} if controller_stale else state.stale)
     if state.pose_jump is None and not state.conflicts and not stale:
         return None
     return StopReason(state.pose_jump is not None, state.conflicts, tuple(stale))
-
-
-def _age_stale(state: SafetyState, now: float, t: float | None, max_age: float,
-               limits: SafetyLimits) -> bool:
-    return now - t > max_age if t is not None else never_came(state, now, max_age, limits)
 
 
 def _pose_jump(state: SafetyState, inp: Inputs, limits: SafetyLimits,
@@ -198,18 +202,26 @@ def assess(state: SafetyState, inp: Inputs, limits: SafetyLimits,
     if first is None and (inp.pose is not None or inp.mag_t is not None or inp.link):
         first = now
     link_seen = state.link_seen or inp.link
-    s = SafetyState(state.started_at, first, link_seen)
-    stale = {name for name, on in (
-        ("pose", _age_stale(s, now, None if inp.pose is None else inp.pose.t,
-                            limits.pose_max_age, limits)),
-        ("sensor", _age_stale(s, now, inp.mag_t, limits.sensor_max_age, limits)),
-        ("goal", _age_stale(s, now, inp.goal_t, limits.target_max_age, limits)),
-        ("link", not inp.link and (link_seen or never_came(s, now, limits.pose_max_age,
-                                                           limits))),
-    ) if on}
+    t0, pose_t, mag_t, goal_t = state.started_at, None, inp.mag_t, inp.goal_t
+    if inp.pose is not None:
+        pose_t = inp.pose.t
+    names = []
+    if (now - pose_t > limits.pose_max_age if pose_t is not None
+            else _overdue(t0, first, now, limits.pose_max_age, limits)):
+        names.append("pose")
+    if (now - mag_t > limits.sensor_max_age if mag_t is not None
+            else _overdue(t0, first, now, limits.sensor_max_age, limits)):
+        names.append("sensor")
+    if (now - goal_t > limits.target_max_age if goal_t is not None
+            else _overdue(t0, first, now, limits.target_max_age, limits)):
+        names.append("goal")
+    if not inp.link and (link_seen or _overdue(t0, first, now, limits.pose_max_age, limits)):
+        names.append("link")
+    stale = state.stale if len(state.stale) == len(names) and state.stale.issuperset(names) \
+        else frozenset(names)
     last_pose, jump = _pose_jump(state, inp, limits)
-    new = SafetyState(state.started_at, first, link_seen, frozenset(stale), inp.conflicts,
-                      jump, last_pose, state.stop, state.fresh_since, state.hold_since)
+    new = SafetyState(t0, first, link_seen, stale, inp.conflicts, jump, last_pose,
+                      state.stop, state.fresh_since, state.hold_since)
     return _safe_stop(new, inp, limits)
 
 
@@ -254,6 +266,9 @@ def cleared(state: SafetyState, controller_stale: bool) -> SafetyState:
 
 def health_notes(old: SafetyState, new: SafetyState) -> tuple[str, ...]:
     """What changed in the inputs' health between two states, for the log."""
+    if (old.stale is new.stale and old.conflicts == new.conflicts
+            and (new.pose_jump is None or old.pose_jump is not None)):
+        return ()
     notes = [f"input {'stale' if name in new.stale else 'ok again'}: {name}"
              for name in ("pose", "sensor", "goal", "link")
              if (name in new.stale) != (name in old.stale)]
@@ -300,6 +315,8 @@ def refuse_motion(latches: Latches, why: str | None) -> None:
 def waiting(sensor_seen: bool, link_seen: bool) -> tuple[str, ...]:
     """The inputs not heard once yet: until they have been, the robot waits (never start
     on the strength of some inputs only: without the magnetometer the detector is blind)."""
+    if sensor_seen and link_seen:
+        return ()
     return tuple(name for name, ok in (("sensor", sensor_seen), ("link", link_seen)) if not ok)
 
 
