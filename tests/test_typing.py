@@ -29,6 +29,10 @@ STRICT_MODULES = (
     "virgort.magnetics.*", "virgort.serial.protocol",
     "virgort.transport.codec", "virgort.config", "virgort.config.*", "virgort.sim",
     "virgort.sim.*",
+    # the runtime's records and pure steps (issue 11, R1)
+    "virgort.runtime.journal", "virgort.runtime.drivetrain", "virgort.runtime.mission",
+    "virgort.runtime.safety", "virgort.runtime.status", "virgort.runtime.params",
+    "virgort.runtime.loops",
 )
 
 
