@@ -15,6 +15,7 @@ from dataclasses import replace
 import pytest
 
 from virgort.control import avoidance as av
+from virgort.control import detour as dt
 from virgort.control.pure_pursuit import PursuitParams
 from virgort.messages import Pose
 
@@ -40,8 +41,8 @@ def _tracking():
 
 
 def test_steel_at_puts_the_obstacle_beyond_the_detection_range_along_the_bearing():
-    x, y = av.steel_at(_pose(0.1, 0.2, math.pi / 2), -math.pi / 2)  # right of +y is +x
-    assert x == pytest.approx(0.1 + av.DETECT_REACH + av.OBSTACLE_R)
+    x, y = dt.steel_at(_pose(0.1, 0.2, math.pi / 2), -math.pi / 2)  # right of +y is +x
+    assert x == pytest.approx(0.1 + dt.DETECT_REACH + dt.OBSTACLE_R)
     assert y == pytest.approx(0.2, abs=1e-12)
 
 
@@ -49,7 +50,7 @@ def test_a_first_detection_keeps_eq5_exactly():
     """Nothing met before: the paper's P_I and its 90° turn, bit for bit."""
     pose = _pose(0.3, 0.0, 0.0)
     st = _detect(_tracking(), 1.0, pose, math.radians(-15.0))
-    p_i, yaw = av.choose_detour(pose, st, (0.8, 0.0), P)
+    p_i, yaw = dt.choose_detour(pose, st, (0.8, 0.0), P)
     assert p_i == av.intermediate_waypoint(0.3, 0.0, st.target_yaw, st.alpha, P.detour_dist)
     assert yaw == st.target_yaw
 
@@ -72,13 +73,13 @@ def test_a_detour_toward_steel_met_before_is_replaced(earlier_alpha_deg, alpha_d
     st = replace(st, mode=av.Mode.DETOUR)
     st = _detect(st, 3.0, pose, math.radians(alpha_deg))
     eq5 = av.intermediate_waypoint(pose.x, pose.y, st.target_yaw, st.alpha, P.detour_dist)
-    p_i, yaw = av.choose_detour(pose, st, (0.9, 0.0), P)
+    p_i, yaw = dt.choose_detour(pose, st, (0.9, 0.0), P)
     assert (p_i == eq5) is expect_eq5
     # Whatever it chose, the leg to P_I does not come nearer either obstacle than
     # CLEARANCE (or than the robot already is).
     for _, cx, cy in st.steel:
-        need = min(av.CLEARANCE, math.hypot(cx - pose.x, cy - pose.y))
-        assert av._seg_dist(pose.x, pose.y, *p_i, cx, cy) >= need - 1e-9
+        need = min(dt.CLEARANCE, math.hypot(cx - pose.x, cy - pose.y))
+        assert dt.seg_dist(pose.x, pose.y, *p_i, cx, cy) >= need - 1e-9
     assert yaw == pytest.approx(math.atan2(p_i[1] - pose.y, p_i[0] - pose.x)) or expect_eq5
 
 
@@ -89,17 +90,17 @@ def test_boxed_in_the_robot_backs_out_rather_than_squeezing_through():
     st = _detect(_tracking(), 1.0, pose, math.radians(50.0))
     st = replace(st, mode=av.Mode.DETOUR)
     st = _detect(st, 2.0, pose, math.radians(-50.0))
-    p_i, _ = av.choose_detour(pose, st, (0.9, 0.0), P)
+    p_i, _ = dt.choose_detour(pose, st, (0.9, 0.0), P)
     assert p_i[0] < pose.x
 
 
 def test_memory_forgets_after_memory_s_and_keeps_at_most_max_steel():
     st = _tracking()
     pose = _pose()
-    for i in range(av.MAX_STEEL + 3):
+    for i in range(dt.MAX_STEEL + 3):
         st = replace(_detect(st, float(i), pose, 0.3), mode=av.Mode.TRACKING)
-    assert len(st.steel) == av.MAX_STEEL
-    assert st.steel[-1][0] == float(av.MAX_STEEL + 2)
+    assert len(st.steel) == dt.MAX_STEEL
+    assert st.steel[-1][0] == float(dt.MAX_STEEL + 2)
     late = _detect(st, 100.0, pose, 0.3)  # 30 s memory: all the others are too old
     assert [s[0] for s in late.steel] == [100.0]
     none = _detect(_tracking(), 0.0, pose, 0.3, replace(P, memory_s=0.0))
@@ -122,10 +123,10 @@ def test_the_memory_survives_the_end_of_the_episode():
 
 
 def test_careful_pursuit_caps_cruise_below_the_stability_speed():
-    law = av.careful_pursuit(P)
+    law = dt.careful_pursuit(P)
     assert law.cruise_speed == pytest.approx(0.9 * 0.04)
     slow = replace(P, pursuit=PursuitParams(cruise_speed=0.03))
-    assert av.careful_pursuit(slow) is slow.pursuit
+    assert dt.careful_pursuit(slow) is slow.pursuit
 
 
 def test_tracking_stays_careful_for_careful_s_after_a_detour():

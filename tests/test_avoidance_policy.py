@@ -8,13 +8,11 @@ import math
 
 import pytest
 
-from virgort.control.avoidance import (
+from virgort.control.avoidance import AvoidParams, AvoidState, Mode
+from virgort.control.rules import (
     BUSY_MODES,
     PROTOCOL_MODES,
-    AvoidParams,
-    AvoidState,
     FlagWatch,
-    Mode,
     obstacle_taken,
     on_new_goal,
     track_hold,

@@ -9,11 +9,12 @@ See docs/control.md for the transition table and the reading of eq. (5).
 from __future__ import annotations
 
 import enum
-import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
+from virgort.control.detour import careful_pursuit, choose_detour, remember, steel_at
+from virgort.control.detour import intermediate_waypoint as intermediate_waypoint
 from virgort.control.kinematics import wrap_angle
 from virgort.control.pure_pursuit import PursuitOutput, PursuitParams, pursue, spin
 from virgort.errors import ConfigError
@@ -156,16 +157,6 @@ def turn_direction(alpha: float, zero_rule: int = CCW) -> int:
     return zero_rule
 
 
-def intermediate_waypoint(
-    x: float, y: float, heading_after: float, alpha: float, dist: float
-) -> tuple[float, float]:
-    """Eq. (5) as read here: P_I = P_O + L1·R(α)·Y_O with Y_O the unit heading *after*
-    the 90° turn. R(α)·Y_O is then perpendicular to the obstacle's bearing, on the side
-    the robot turned to, so P_I is L1 away and clears the obstacle (docs/control.md)."""
-    a = heading_after + alpha
-    return x + dist * math.cos(a), y + dist * math.sin(a)
-
-
 def protective_decel(speed: float, params: AvoidParams) -> float:
     """The fastest deceleration that cannot tumble the ball at this speed (m/s²)."""
     return params.brake_decel if abs(speed) > params.stability_speed else params.max_decel
@@ -176,100 +167,6 @@ def is_still(pose: Pose, params: AvoidParams) -> bool:
     stopped speed."""
     wheel_yaw = abs(pose.omega) * 0.5 * params.pursuit.track
     return abs(pose.v) < params.stopped_speed and wheel_yaw < params.stopped_speed
-
-
-# ---------------------------------------------------------------------------
-# Steel memory and the detour's choice
-
-# Where a detection puts the obstacle: a disc of OBSTACLE_R whose edge is DETECT_REACH
-# from the robot's centre along the bearing (the detector flags at D ≈ 4.3–6.7 cm,
-# docs/detector.md; a box or wall extends behind the face it shows).
-DETECT_REACH = 0.05  # m
-OBSTACLE_R = 0.03  # m
-# A path clears a remembered obstacle when it passes this far from the disc's centre:
-# the shell (3 cm), the disc (3 cm) and 2.5 cm: a box is wider than the disc. 10 cm
-# passed 4 more of 8 failing gap and channel cases, but multi_robot.toml went from 2
-# contacts to 4 (other robots move on from where they were remembered).
-CLEARANCE = 0.085  # m
-# How far past P_I the way on toward the goal must be clear.
-ONWARD = 0.2  # m
-MAX_STEEL = 8
-
-
-def steel_at(pose: Pose, alpha: float) -> tuple[float, float]:
-    """The centre of the obstacle disc a detection at bearing α implies (world, m)."""
-    a = pose.yaw + alpha
-    r = DETECT_REACH + OBSTACLE_R
-    return pose.x + r * math.cos(a), pose.y + r * math.sin(a)
-
-
-def _seg_dist(ax: float, ay: float, bx: float, by: float, px: float, py: float) -> float:
-    dx, dy = bx - ax, by - ay
-    n2 = dx * dx + dy * dy
-    u = 0.0 if n2 == 0.0 else max(0.0, min(1.0, ((px - ax) * dx + (py - ay) * dy) / n2))
-    return math.hypot(ax + u * dx - px, ay + u * dy - py)
-
-
-def _shortfall(x: float, y: float, p_i: tuple[float, float], goal: tuple[float, float] | None,
-               current: tuple[float, float], earlier: tuple[tuple[float, float], ...]
-               ) -> float:
-    """How far (m) a detour via P_I falls short of clearing the steel remembered; 0: it
-    clears. The leg to P_I must pass every obstacle by CLEARANCE, or at least not come
-    nearer than the robot already is (moving away is always allowed); the first ONWARD
-    of the way from P_I toward the goal must pass the obstacles met before this one."""
-    worst = 0.0
-    onward = None
-    if goal is not None and earlier:
-        gd = math.hypot(goal[0] - p_i[0], goal[1] - p_i[1])
-        f = min(1.0, ONWARD / gd) if gd > 0.0 else 0.0
-        onward = (p_i[0] + f * (goal[0] - p_i[0]), p_i[1] + f * (goal[1] - p_i[1]))
-    for c in (current, *earlier):
-        need = min(CLEARANCE, math.hypot(c[0] - x, c[1] - y))
-        worst = max(worst, need - _seg_dist(x, y, *p_i, *c))
-    if onward is not None:
-        ox, oy = onward
-        for c in earlier:
-            worst = max(worst, CLEARANCE - _seg_dist(p_i[0], p_i[1], ox, oy, c[0], c[1]))
-    return worst
-
-
-def choose_detour(
-    pose: Pose, state: AvoidState, goal: tuple[float, float] | None, params: AvoidParams
-) -> tuple[tuple[float, float], float]:
-    """P_I and the heading to turn to. Eq. (5) with the turn away from α, as the paper
-    has it, whenever that detour clears the steel remembered (`_shortfall`). Only when it
-    does not (a second obstacle across a gap or a channel, a wall beside a box) is P_I
-    searched for: directions every 30° round the robot at L1, 1.5·L1 and 2·L1; of those
-    that clear, the one with the shortest way robot → P_I → goal; if none clears, the
-    one that falls least short."""
-    assert state.target_yaw is not None and state.alpha is not None
-    p_eq5 = intermediate_waypoint(pose.x, pose.y, state.target_yaw, state.alpha,
-                                  params.detour_dist)
-    if len(state.steel) < 2:
-        return p_eq5, state.target_yaw
-    *earlier_t, current_t = state.steel
-    current = (current_t[1], current_t[2])
-    earlier = tuple((c[1], c[2]) for c in earlier_t)
-    if _shortfall(pose.x, pose.y, p_eq5, goal, current, earlier) == 0.0:
-        return p_eq5, state.target_yaw
-    best: tuple[float, float, tuple[float, float]] | None = None
-    for k in range(12):
-        a = pose.yaw + math.radians(30.0 * k)
-        for dist in (params.detour_dist, 1.5 * params.detour_dist, 2.0 * params.detour_dist):
-            p = (pose.x + dist * math.cos(a), pose.y + dist * math.sin(a))
-            short = _shortfall(pose.x, pose.y, p, goal, current, earlier)
-            cost = dist + (math.hypot(goal[0] - p[0], goal[1] - p[1]) if goal else 0.0)
-            if best is None or (short, cost) < (best[0], best[1]):
-                best = (short, cost, p)
-    assert best is not None
-    p = best[2]
-    return p, math.atan2(p[1] - pose.y, p[0] - pose.x)
-
-
-def _remember(steel: tuple[tuple[float, float, float], ...], t: float, point: tuple[float, float],
-              params: AvoidParams) -> tuple[tuple[float, float, float], ...]:
-    kept = tuple(s for s in steel if t - s[0] <= params.memory_s)
-    return (*kept, (t, *point))[-MAX_STEEL:] if params.memory_s > 0.0 else ((t, *point),)
 
 
 # ---------------------------------------------------------------------------
@@ -304,16 +201,6 @@ def _clear(state: AvoidState, mode: Mode, t: float, careful_until: float = -math
     return AvoidState(mode=mode, since=t, careful_until=careful_until, steel=state.steel)
 
 
-@functools.lru_cache(maxsize=8)
-def careful_pursuit(params: AvoidParams) -> PursuitParams:
-    """The pursuit law near steel: cruise capped below the stability speed, so that the
-    next detection stops the ball abruptly (millimetres) instead of braking (v²/2a)."""
-    cap = params.careful_ratio * params.stability_speed
-    if params.pursuit.cruise_speed <= cap:
-        return params.pursuit
-    return replace(params.pursuit, cruise_speed=cap, min_speed=min(params.pursuit.min_speed, cap))
-
-
 def _drive(out: PursuitOutput, pose: Pose, params: AvoidParams, reason: str) -> WheelTarget:
     return WheelTarget(out.left, out.right, protective_decel(pose.v, params), reason)
 
@@ -343,7 +230,7 @@ def on_detection(
         speed_at_detection=speed,
         braked=braked,
         careful_until=state.careful_until,
-        steel=_remember(state.steel, t, steel_at(pose, alpha), params),
+        steel=remember(state.steel, t, steel_at(pose, alpha), params),
     )
     out = _zero("brake", params.brake_decel) if braked else _zero("stop", params.max_decel)
     return new, out, _event(t, state, new, "obstacle")
@@ -464,98 +351,3 @@ def _track(
         return done, _zero("done", protective_decel(pose.v, params)), tuple(events)
     reason = "reached" if out.reached else ("rotate" if out.rotating else "track")
     return state, _drive(out, pose, params, reason), tuple(events)
-
-
-# ---------------------------------------------------------------------------
-# The runtime's side of the protocol: when an obstacle is taken, what a new goal does,
-# and the clock while the robot is held (docs/control.md, "The runtime's rules")
-
-# Modes in which the stop-turn-go protocol is under way: a detection in BUSY_MODES is
-# the obstacle being handled; a new goal does not cut a protocol (PROTOCOL_MODES) short
-# while its obstacle is still sensed.
-BUSY_MODES = frozenset({Mode.BRAKING, Mode.STOPPING, Mode.STOPPED, Mode.TURNING})
-PROTOCOL_MODES = BUSY_MODES | {Mode.DETOUR}
-
-# Re-arm the protocol under a sustained flag when the slow mean of |ΔB| has grown by this
-# factor since the drive under the flag began: under eq. 6 (n = 3) about 4 mm closer
-# at 5 cm (docs/control.md, "A flag that stays up").
-REARM_GROWTH = 1.3
-_SLOW_SAMPLES = 16  # the one-pole slow mean of |ΔB|
-
-
-@dataclass(frozen=True, slots=True)
-class FlagWatch:
-    """The sensing side's view of the detector's flag: the last sample's flag, whether
-    a flagged obstacle waits for the protocol to take it, and the slow mean of |ΔB|
-    (T) with its lowest value since the drive under a sustained flag began."""
-
-    flagged: bool = False
-    pending: bool = False
-    slow: float | None = None
-    low: float | None = None
-
-
-def watch_flag(
-    watch: FlagWatch, flagged: bool, magnitude: float, alpha: float, v: float | None,
-    mode: Mode, params: AvoidParams, frontal: float,
-) -> tuple[FlagWatch, bool]:
-    """One detector sample → (new watch, whether it is a new obstacle to record).
-
-    A rising flag is pending unless the protocol is busy with an obstacle already (the
-    same one); it stays pending, and `on_detection` is retried on every flagged sample,
-    until the protocol takes it (e.g. after an e-stop is reset, or a goto arrives). A
-    flag that stays up has no rising edge: if, while the robot drives on under it
-    (TRACKING, DETOUR), |ΔB| keeps growing, i.e. the eq. 6 distance keeps shrinking,
-    with α within `frontal` (rad), it is taken again."""
-    rising = flagged and not watch.flagged
-    pending = (mode not in BUSY_MODES) if rising else watch.pending
-    if not flagged:
-        pending = False
-    new = rising
-    slow: float | None = None
-    low: float | None = None
-    if (flagged and not pending and v is not None and v > params.stopped_speed
-            and mode in _INTERRUPTIBLE):
-        prev = watch.slow
-        slow = magnitude if prev is None else prev + (magnitude - prev) / _SLOW_SAMPLES
-        low = slow if watch.low is None else min(watch.low, slow)
-        if slow >= REARM_GROWTH * low and abs(alpha) <= frontal:
-            pending = new = True
-    if (flagged is watch.flagged and pending is watch.pending and slow is None
-            and watch.slow is None and watch.low is None):
-        return watch, new  # unchanged (most samples): no new record
-    return FlagWatch(flagged, pending, slow, low), new
-
-
-def obstacle_taken(watch: FlagWatch) -> FlagWatch:
-    """`on_detection` took the pending obstacle."""
-    return replace(watch, pending=False)
-
-
-def on_new_goal(state: AvoidState, t: float, obstacle_sensed: bool) -> AvoidState | None:
-    """A new mission: the protocol starts afresh (IDLE), unless a stop-turn-go is under
-    way and its obstacle is still sensed (None: keep the state). That one finishes
-    first, then the robot heads for the new goal from where it is; one whose obstacle
-    is gone may be dropped, since if it is still there the flag rises again. The steel
-    met and the careful speed outlast the mission: the steel has not moved."""
-    if state.mode in PROTOCOL_MODES and obstacle_sensed:
-        return None
-    return AvoidState(mode=Mode.IDLE, since=t, careful_until=state.careful_until,
-                      steel=state.steel)
-
-
-def resume_after_hold(state: AvoidState, held: float) -> AvoidState:
-    """A hold of `held` seconds is over: the protocol's timers (the detour timeout)
-    count driving time, not holding, so the mode's start moves by that much."""
-    return replace(state, since=state.since + held)
-
-
-def track_hold(state: AvoidState, hold_since: float | None, holding: bool, t: float,
-               ) -> tuple[float | None, AvoidState | None]:
-    """The controller's hold clock: (when the current hold began, the protocol's state
-    shifted by the hold just ended, or None when no hold ended at `t`)."""
-    if holding:
-        return (t if hold_since is None else hold_since), None
-    if hold_since is None:
-        return None, None
-    return None, resume_after_hold(state, t - hold_since)

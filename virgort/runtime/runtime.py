@@ -28,6 +28,7 @@ from typing import Any
 
 from virgort.config import VirgoConfig
 from virgort.control import avoidance as av
+from virgort.control import rules
 from virgort.detector import Detector
 from virgort.messages import Detection, MagSample, Pose
 from virgort.runtime import journal as jr
@@ -86,7 +87,7 @@ class Runtime:
         self.mission = ms.MissionState()  # commands (apply) and the commander (advance)
         self.latches = sf.Latches()  # commands only
         self.safety = sf.SafetyState()  # the controller (assess); `reset` clears it
-        self._watch = av.FlagWatch()  # the sensing task
+        self._watch = rules.FlagWatch()  # the sensing task
         self._shutdown = asyncio.Event()
         self.running = False
 
@@ -175,7 +176,7 @@ class Runtime:
             now = 0.0
         self.mission = ms.apply(self.mission, tuple(points))
         self.latches = replace(self.latches, paused=False)
-        fresh = av.on_new_goal(self._avoid_state(), now, self._watch.flagged)
+        fresh = rules.on_new_goal(self._avoid_state(), now, self._watch.flagged)
         if fresh is not None:
             self.links.avoid.send(fresh, t=now)
         self.journal.emit(jr.MissionStarted(self.clock.now(), self.mission.id,
@@ -286,7 +287,7 @@ class Runtime:
         det = self.detector.update(sample, v)
         self.links.detection.send(det)
         frontal = math.radians(self.cfg.detector.frontal_sector_deg)
-        self._watch, new = av.watch_flag(self._watch, det.flagged, det.magnitude, det.alpha,
+        self._watch, new = rules.watch_flag(self._watch, det.flagged, det.magnitude, det.alpha,
                                          v, self._avoid_state().mode, self.p, frontal)
         if new:
             pose_item = self.ports.pose.peek()
@@ -305,7 +306,7 @@ class Runtime:
         new, out, ev = av.on_detection(self._avoid_state(), now, pose, alpha, self.p)
         if out is None:
             return
-        self._watch = av.obstacle_taken(self._watch)
+        self._watch = rules.obstacle_taken(self._watch)
         self.links.avoid.send(new)
         # The stop goes out now, not at the controller's next tick.
         self.drivetrain.interrupt(now, self.clock.now(), out,
@@ -341,7 +342,7 @@ class Runtime:
         goal = None if goal_item is None else goal_item.value
         hold = sf.hold(self.latches, self.safety.stop,
                        waiting=sf.waiting(mag is not None, self.safety.link_seen))
-        hold_since, shifted = av.track_hold(state, self.safety.hold_since, hold is not None,
+        hold_since, shifted = rules.track_hold(state, self.safety.hold_since, hold is not None,
                                             now)
         if hold_since != self.safety.hold_since:
             self.safety = replace(self.safety, hold_since=hold_since)
