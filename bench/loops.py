@@ -18,7 +18,9 @@ from typing import Any
 from bench.bare_loop import grid_jitter
 from bench.procs import BenchError, Fleet, cpu_seconds
 from virgort.config import VirgoConfig, ZenohConfig
+from virgort.control.avoidance import Mode
 from virgort.errors import VirgortError
+from virgort.runtime.mission import MissionOutcome
 from virgort.transport import client, codec
 from virgort.transport.keys import robot_of
 from virgort.transport.session import open_session
@@ -76,7 +78,8 @@ def _wait_moving(session: Any, rids: list[str], timeout: float) -> None:
     while pending and time.monotonic() < deadline:
         for rid in list(pending):
             st = _call(session, rid, "status")
-            if st.get("mission", {}).get("state") == "active" and st.get("mode") == "tracking":
+            mission = st.get("mission", {}).get("state")
+            if mission == MissionOutcome.ACTIVE and st.get("mode") == Mode.TRACKING.value:
                 pending.discard(rid)
         time.sleep(0.1)
     if pending:

@@ -27,6 +27,7 @@ from virgort.config import (
 )
 from virgort.errors import ConfigError, ScenarioError
 from virgort.runtime.clock import LoopClock, run_virtual
+from virgort.runtime.mission import MissionOutcome
 from virgort.runtime.runtime import Runtime
 from virgort.sim.plant import InProcessPlant, run_world
 from virgort.sim.scenario import Scenario, SimSection, load_scenario
@@ -50,7 +51,7 @@ def shipped_scenario(name: str) -> Path:
 class RobotOutcome:
     robot: str
     reached_target: bool
-    mission_state: str
+    mission_state: MissionOutcome
     contacts: int
     min_clearance_cm: float | None
     tumbled: bool
@@ -210,7 +211,8 @@ def run_scenario(
             while clock.now() - t0 < duration:
                 await clock.sleep(0.1)
                 elapsed = clock.now() - t0
-                if elapsed > 1.0 and all(rt.mission_state != "active" for rt in runtimes):
+                idle = all(rt.mission_state is not MissionOutcome.ACTIVE for rt in runtimes)
+                if elapsed > 1.0 and idle:
                     break
                 if any(r.tumbled for r in world.robots.values()):
                     await clock.sleep(0.5)  # let the report of the fall reach the runtime
@@ -236,7 +238,7 @@ def run_scenario(
         clearance = robot.min_clearance_m
         outcomes.append(RobotOutcome(
             robot=rid,
-            reached_target=rt.mission_state == "reached",
+            reached_target=rt.mission_state is MissionOutcome.REACHED,
             mission_state=rt.mission_state,
             contacts=robot.contacts,
             min_clearance_cm=None if math.isinf(clearance) else round(clearance * 100, 3),

@@ -14,6 +14,7 @@ import zenoh
 
 from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, robot_cfg
 from virgort.errors import CommandError, UsageError
+from virgort.runtime.mission import MissionOutcome
 from virgort.transport import client
 from virgort.transport.commands import PRIORITY_VERBS
 from virgort.transport.keys import VERB_RE, VERBS
@@ -247,13 +248,13 @@ def _wait_idle(session: zenoh.Session, rid: str, timeout: float, reply_timeout: 
             state, mid = m.get("state"), m.get("id")
             if mission is not None and isinstance(mid, int) and mid > mission:
                 state = "superseded"
-            waiting = state == "active" or (
+            waiting = state == MissionOutcome.ACTIVE or (
                 mission is not None and isinstance(mid, int) and mid < mission)
             if not waiting:
                 out = {"state": state, "mission": mid, "pose": status.get("pose"),
                        "safe_stop": status.get("safe_stop"), "estop": status.get("estop")}
                 sys.stdout.write(json.dumps(out, indent=2 if as_json else None) + "\n")
-                return EXIT_OK if state == "reached" else EXIT_FAIL
+                return EXIT_OK if state == MissionOutcome.REACHED else EXIT_FAIL
         if time.monotonic() + 0.2 >= deadline:
             break
         time.sleep(0.2)
