@@ -10,6 +10,7 @@ Between detections the field falls back and a `goto` re-arms the avoidance proto
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 import threading
@@ -24,7 +25,9 @@ from bench.loops import _call, _session
 from bench.procs import BenchError, Fleet
 from virgort.config import VirgoConfig, ZenohConfig
 from virgort.detector import Detector
+from virgort.errors import VirgortError
 from virgort.messages import MagSample, PlantStatus, Pose
+from virgort.transport import client as cmd_client
 from virgort.transport import codec
 from virgort.transport.plant_server import PlantServer
 from virgort.transport.session import open_session
@@ -111,11 +114,17 @@ def _run_detections(em: Emulator, session: Any, rid: str, n: int, budget_s: floa
     missed = 0
     t_end = time.monotonic() + budget_s
     while len(from_complete) < n and time.monotonic() < t_end:
-        # Re-arm: a goto puts the avoidance protocol back to TRACKING.
-        t_goto = time.monotonic()
-        _call(session, rid, "goto", {"x_m": 50.0, "y_m": 0.0})
+        # Re-arm: a goto puts the avoidance protocol back to TRACKING. The samples must
+        # keep coming while we ask (a runtime without them holds and refuses the goto as
+        # `held`), so the goto is one short call, asked again every 0.25 s for 5 s.
         ok = False
-        for _ in range(60):
+        t_goto = time.monotonic()
+        for i in range(400):
+            if i % 20 == 0:
+                t_goto = time.monotonic()
+                with contextlib.suppress(VirgortError):  # no reply yet: ask again
+                    cmd_client.call(session, rid, "goto", {"x_m": 50.0, "y_m": 0.0},
+                                    timeout_s=0.5)
             tick(False)
             if em.wheels_since(t_goto, {"track", "rotate"}) is not None:
                 ok = True
