@@ -130,7 +130,11 @@ def _run_detections(em: Emulator, session: Any, rid: str, n: int, budget_s: floa
                 ok = True
                 break
         if not ok:
-            raise BenchError("runtime did not resume tracking after goto")
+            st = _call(session, rid, "status")
+            raise BenchError("runtime did not resume tracking after goto (after "
+                             f"{len(from_complete)} detections; mode {st.get('mode')}, "
+                             f"avoid {st.get('avoid_mode')}, hold {st.get('hold')}, "
+                             f"safe_stop {st.get('safe_stop')})")
         for _ in range(3):  # a few tracking samples, so the controller has a steady state
             tick(False)
         t_first = t_complete = None
