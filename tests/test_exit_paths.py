@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import signal
 import time
 
@@ -184,5 +185,50 @@ def test_sigint_to_virgort_run_mid_motion_stops_the_wheels_without_tumble() -> N
             assert not trips or t_still < trips[0], (t_still, trips[:1])
             print(f"\nSIGINT at 6 cm/s: exit 0 after {took:.2f} s, {len(wheels)} commands on "
                   f"the way down, plant stopped after {w.stopped_after(t0):.2f} s")
+    finally:
+        p.close()
+
+
+def test_sigint_with_the_runtime_starved_of_cpu_still_brakes_without_tumble() -> None:
+    """SIGINT at 6 cm/s, then the `virgort run` process frozen (SIGSTOP) for 30 ms out of
+    every 40 while it brakes, as a loaded machine starves it: a tick that comes late must
+    not take the whole lost time's braking in one command (one late tick of 20 ms at
+    0.15 m/s² is a 3 mm/s jump the ball sees within one 5 ms physics step, 0.6 m/s²,
+    tumble at 0.5). Exit 0, the last command (0, 0), no tumble."""
+    from tests.helpers import Procs, Watch, start_mission, wait
+
+    p = Procs(run_args=["--set", "controller.cruise_speed_mps=0.06"])
+    try:
+        with p.session() as s:
+            w = Watch(s, "r1")
+            start_mission(p, w, "2.0", "0.0")
+            assert wait(lambda: w.poses[-1][1].v > 0.055, 10), "never reached 6 cm/s"
+            run = p.procs["run"]
+            t0 = time.monotonic()
+            run.send_signal(signal.SIGINT)
+            freezes = 0
+            while run.poll() is None and time.monotonic() - t0 < 5.0:
+                run.send_signal(signal.SIGSTOP)
+                time.sleep(0.03)
+                run.send_signal(signal.SIGCONT)
+                freezes += 1
+                time.sleep(0.01)
+            run.send_signal(signal.SIGCONT)
+            rc = run.wait(10)
+            assert rc == 0, run.stderr.read() if run.stderr else ""
+            assert freezes >= 5, freezes  # the braking was starved, not over at once
+            assert wait(lambda: w.stopped_after(t0) is not None, 5)
+            t_stop = time.monotonic()
+            assert wait(lambda: any(t > t_stop for t, _ in w.status), 5)
+            last = w.wheels[-1][1]
+            assert (last.left, last.right) == (0.0, 0.0), last
+            tumbles = [st for _, st in w.status if st.tumbled]
+            assert not tumbles, tumbles[0]
+            wheels = [0.5 * (c.left + c.right) for t, c in w.wheels if t >= t0]
+            steps = [a - b for a, b in itertools.pairwise(wheels) if a > 0.045]
+            # one period's braking at 0.15 m/s² per command, however late the tick
+            assert max(steps) <= 0.15 * 0.01 + 1e-9, max(steps)
+            print(f"\nstarved SIGINT at 6 cm/s: {freezes} freezes, largest step down above "
+                  f"the stability speed {max(steps, default=0.0) * 1000:.2f} mm/s")
     finally:
         p.close()

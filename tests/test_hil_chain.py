@@ -247,8 +247,12 @@ def test_chain_recovers_after_the_port_disappears(chain):
     first = [t for t in mags if t > back[0]]
     assert first, "no data on Zenoh after the port came back"
     reconnect_s = first[0] - back[0]
-    gap = [t for t in mags if gone[0] < t < back[0]]
-    assert not gap  # nothing can arrive while the port is away
+    # Nothing can arrive while the port is away, except a sample written just before
+    # it went and still in flight (pty → bridge → Zenoh → here; tens of ms on a loaded
+    # machine, seen once in CI): the port is away 1.2 s, so 0.25 s of grace still fails
+    # a bridge that invents data.
+    gap = [t - gone[0] for t in mags if gone[0] + 0.25 < t < back[0]]
+    assert not gap, gap
     # Retry every serial.reconnect_s = 0.5 s, plus the open (~0.6 s measured); generous
     # for a loaded 2-core machine.
     assert reconnect_s < 3.0

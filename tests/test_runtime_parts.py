@@ -150,6 +150,13 @@ SLEW: list[tuple[dr.DriveState, float, av.WheelTarget, bool, tuple[float, int | 
     # a braking ramp over 10 ms at 0.15 m/s²
     (dr.DriveState(0.1, 0.1, 4, 1.0, 1.0), 1.01, av.WheelTarget(0, 0, 0.15, "brake"), False,
      (0.0985, 5)),
+    # a tick 40 ms late brakes one period's worth, not four (one jump would tumble it)
+    (dr.DriveState(0.1, 0.1, 4, 1.0, 1.0), 1.05, av.WheelTarget(0, 0, 0.15, "brake"), False,
+     (0.0985, 5)),
+    # ... and gains one period's speed, not four
+    (dr.DriveState(0.05, 0.05, 4, 1.0, 1.0), 1.05, GO, False, (0.055, 5)),
+    # a stop at the motors' limit after a late tick takes the time that passed
+    (dr.DriveState(0.1, 0.1, 4, 1.0, 1.0), 1.03, HELD, False, (0.04, 5)),
 ]
 
 

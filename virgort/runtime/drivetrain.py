@@ -144,9 +144,15 @@ def slew_step(
         # own limit (or an instant one) even in the same instant as the last command:
         # the motors cannot stop faster than they can, so asking early costs nothing.
         dt = max(dt, limits.period)
-    # else a braking ramp (gentler than the motors, to keep the ball upright) gets no
-    # step in the same instant: no time has passed, and a full period here doubled
-    # the braking step and could tumble the ball.
+    else:
+        # A ramp (a braking ramp is gentler than the motors, to keep the ball upright)
+        # steps by the time passed, at most one period: no step in the same instant (a
+        # full period there doubled the braking step), and a late tick (a loaded
+        # machine, a frozen process) does not catch up on the time it lost in one
+        # command, which the ball would feel as one jump (20 ms late at 0.15 m/s² is a
+        # 3 mm/s drop within a 5 ms physics step: 0.6 m/s², and it tumbles at 0.5).
+        # The ramp takes longer in time instead, never steeper.
+        dt = min(dt, limits.period)
     left = bounded(slew(state.left, target.left, limits.accel, down, dt), limits.vmax)
     right = bounded(slew(state.right, target.right, limits.accel, down, dt), limits.vmax)
     # Cruising straight, the command does not change for seconds: re-sending it at
@@ -219,22 +225,25 @@ class Drivetrain:
     async def wait_stopped(self, clock: Clock) -> None:
         """While the tasks run: wait until the ticks have braked the wheels to zero,
         at most the brake time from the commanded speed."""
-        deadline = clock.now() + brake_time(self.state, self.limits)
+        deadline = clock.now() + 3.0 * brake_time(self.state, self.limits)
         while self.state.moving and clock.now() < deadline:
             await clock.sleep(self.limits.period)
 
     async def brake_to_stop(self, clock: Clock) -> None:
         """After the tasks have ended: ramp down at the safe deceleration while above the
-        stability speed (below it the final zero may be abrupt), bounded by the brake
-        time; then zero, whatever happened."""
+        stability speed (below it the final zero may be abrupt); then zero, whatever
+        happened. Bounded by ticks (each steps one period's braking at most, however late
+        it comes) and, for a machine that starves the loop, by three brake times."""
         try:
             if not self.state.moving:
                 return
-            deadline = clock.now() + brake_time(self.state, self.limits)
-            while clock.now() < deadline:
-                if self.state.speed <= self.limits.avoid.stability_speed:
+            lim = self.limits
+            ticks = math.ceil(self.state.speed / (lim.avoid.brake_decel * lim.period)) + 5
+            deadline = clock.now() + 3.0 * brake_time(self.state, lim)
+            for _ in range(ticks):
+                if self.state.speed <= lim.avoid.stability_speed or clock.now() > deadline:
                     return
-                self.tick(clock.now(), shutdown_target(self.state, self.limits), force=True)
-                await clock.sleep(self.limits.period)
+                self.tick(clock.now(), shutdown_target(self.state, lim), force=True)
+                await clock.sleep(lim.period)
         finally:
             self.stop_now(clock, SHUTDOWN)
