@@ -69,12 +69,16 @@ class AvoidParams:
     # Steel met in the last `memory_s` is remembered (where the detections put it) and
     # the detour's P_I is chosen to clear it (`choose_detour`); 0: eq. (5) alone.
     memory_s: float = 30.0  # s
+    # Derived: the pursuit law near steel (`careful_pursuit`), built once here rather
+    # than looked up on every controller tick.
+    careful: PursuitParams = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         # The config sections check every range and brake_decel ≤ max_decel; this is the
         # law's own encoding of `zero_alpha_turn` (0 would never turn).
         if self.zero_alpha_turn not in (CCW, CW):
             raise ConfigError("must be +1 or -1", source="avoidance", field="zero_alpha_turn")
+        object.__setattr__(self, "careful", careful_pursuit(self))
 
     @classmethod
     def from_config(
@@ -314,7 +318,7 @@ def step(
     if t - cur.since >= params.detour_timeout:
         cur = go(cur, _clear(cur, Mode.TRACKING, t, careful), "detour timeout")
         return _track(cur, t, pose, goal, params, final, events)
-    out = pursue(pose, via, careful_pursuit(params), final=False)
+    out = pursue(pose, via, params.careful, final=False)
     if out.reached:
         cur = go(cur, _clear(cur, Mode.TRACKING, t, careful), "intermediate reached")
         return _track(cur, t, pose, goal, params, final, events)
@@ -343,7 +347,7 @@ def _track(
     """TRACKING: pure pursuit toward the goal, recomputed from the current pose (so a
     resume after a detour needs no extra step). Below the stability speed while
     `careful_until` has not passed."""
-    law = careful_pursuit(params) if t < state.careful_until else params.pursuit
+    law = params.careful if t < state.careful_until else params.pursuit
     out = pursue(pose, goal, law, final)
     if out.reached and final:
         done = _clear(state, Mode.DONE, t)

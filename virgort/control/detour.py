@@ -6,7 +6,6 @@ careful speed near steel (docs/control.md, "Steel memory and the choice of P_I" 
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import replace
 from typing import TYPE_CHECKING
@@ -28,7 +27,6 @@ def intermediate_waypoint(
     return x + dist * math.cos(a), y + dist * math.sin(a)
 
 
-@functools.lru_cache(maxsize=8)
 def careful_pursuit(params: AvoidParams) -> PursuitParams:
     """The pursuit law near steel: cruise capped below the stability speed, so that the
     next detection stops the ball abruptly (millimetres) instead of braking (v²/2a)."""

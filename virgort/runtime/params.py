@@ -3,6 +3,7 @@ with what is derived from it (`Tuning`), replaced as one so a change is atomic."
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,12 +32,14 @@ class Tuning:
     cfg: VirgoConfig
     avoid: AvoidParams
     safety: SafetyLimits
+    frontal: float  # rad, the detector's frontal half-sector (re-arming under a flag)
 
     @classmethod
     def of(cls, cfg: VirgoConfig) -> Tuning:
         """Raises ConfigError when the protocol's parameters reject a combination."""
         avoid = AvoidParams.from_config(cfg.avoidance, cfg.controller, cfg.robot, cfg.drivetrain)
-        return cls(cfg, avoid, SafetyLimits.from_config(cfg))
+        return cls(cfg, avoid, SafetyLimits.from_config(cfg),
+                   math.radians(cfg.detector.frontal_sector_deg))
 
 
 def get_params(cfg: VirgoConfig) -> dict[str, Any]:

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from typing import Any
@@ -286,9 +285,10 @@ class Runtime:
         v = None if pose_item is None else pose_item.value.v
         det = self.detector.update(sample, v)
         self.links.detection.send(det)
-        frontal = math.radians(self.cfg.detector.frontal_sector_deg)
+        tuning = self._tuning
         self._watch, new = rules.watch_flag(self._watch, det.flagged, det.magnitude, det.alpha,
-                                         v, self._avoid_state().mode, self.p, frontal)
+                                         v, self._avoid_state().mode, tuning.avoid,
+                                         tuning.frontal)
         if new:
             pose_item = self.ports.pose.peek()
             self.journal.detection(jr.DetectionRecord.of(
