@@ -1,0 +1,228 @@
+"""`Recording`: virgort's messages to MCAP (and, with a live server, to Foxglove), on the
+channels of `record.channels`, through foxglove-sdk.
+
+One `Recording` owns one foxglove `Context`: its channels go to the MCAP file it opened
+and to any WebSocket server started on the same context (`serve`), and to nothing else
+in the process. Channels are made on first use, per robot. Every method takes the log
+time in nanoseconds (`log_ns`): wall time when recording over Zenoh, the simulated time
+when a scenario records itself. Methods may be called from any thread (Zenoh's
+callbacks): the SDK's channels are thread-safe, and making a channel takes a lock.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import foxglove
+from foxglove import channels as fch
+from foxglove import messages as fm
+
+from virgort.errors import UsageError
+from virgort.messages import Detection, MagSample, PlantStatus, Pose, WheelCommand
+from virgort.record import channels as ch
+
+T_TO_UT = 1e6
+
+
+def wall_ns() -> int:
+    return time.time_ns()
+
+
+def sim_ns(t: float) -> int:
+    """A simulated time (s) as a log time (ns from the recording's zero)."""
+    return max(0, round(t * 1e9))
+
+
+def _ts(log_ns: int) -> fm.Timestamp:
+    return fm.Timestamp(log_ns // 1_000_000_000, log_ns % 1_000_000_000)
+
+
+def _quat_z(yaw: float) -> fm.Quaternion:
+    return fm.Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
+
+
+def _finite(x: float | None) -> float | None:
+    return x if x is not None and math.isfinite(x) else None
+
+
+class Recording:
+    """An MCAP file being written (and optionally a live Foxglove server)."""
+
+    def __init__(self, path: str | Path, *, kind: str = "recorder",
+                 overwrite: bool = True) -> None:
+        self.path = Path(path)
+        self._ctx = foxglove.Context()
+        try:
+            self._mcap = foxglove.open_mcap(str(self.path), allow_overwrite=overwrite,
+                                            context=self._ctx)
+        except Exception as exc:  # the SDK raises its own error types for I/O
+            raise UsageError(f"cannot write {self.path}: {exc}", field="record") from exc
+        self._lock = threading.Lock()
+        self._channels: dict[tuple[str, str], Any] = {}
+        self._seq: dict[tuple[str, str], int] = {}
+        self._server: Any = None
+        self.counts: dict[str, int] = {}
+        self._mcap.write_metadata(ch.META_RECORDING, {"kind": kind, "writer": "virgort"})
+
+    # ---------------------------------------------------------------- plumbing
+
+    def serve(self, port: int = 8765, host: str = "127.0.0.1") -> int:
+        """Also stream every channel live to Foxglove over WebSocket; returns the port."""
+        self._server = foxglove.start_server(host=host, port=port, context=self._ctx,
+                                             name="virgort")
+        return int(self._server.port)
+
+    def _channel(self, robot: str, spec: ch.ChannelSpec) -> Any:
+        key = (robot, spec.name)
+        c = self._channels.get(key)
+        if c is not None:
+            return c
+        with self._lock:
+            c = self._channels.get(key)
+            if c is None:
+                c = self._make(robot, spec)
+                self._channels[key] = c
+        return c
+
+    def _make(self, robot: str, spec: ch.ChannelSpec) -> Any:
+        topic = spec.topic_for(robot)
+        meta = {"robot": robot, "source": spec.source}
+        if spec.foxglove == "foxglove.PoseInFrame":
+            return fch.PoseInFrameChannel(topic, context=self._ctx)
+        if spec.foxglove == "foxglove.FrameTransform":
+            return fch.FrameTransformChannel(topic, context=self._ctx)
+        if spec.foxglove == "foxglove.SceneUpdate":
+            return fch.SceneUpdateChannel(topic, context=self._ctx)
+        if spec.foxglove == "foxglove.Log":
+            return fch.LogChannel(topic, context=self._ctx)
+        return foxglove.Channel(topic, schema=spec.schema, message_encoding="json",
+                                context=self._ctx, metadata=meta)
+
+    def _json(self, robot: str, spec: ch.ChannelSpec, msg: Mapping[str, Any],
+              log_ns: int) -> None:
+        self._channel(robot, spec).log(dict(msg), log_time=log_ns)
+        self.counts[spec.name] = self.counts.get(spec.name, 0) + 1
+
+    def _next_seq(self, robot: str, name: str) -> int:
+        """A sequence number for a stream the runtime does not number itself."""
+        key = (robot, name)
+        with self._lock:
+            n = self._seq.get(key, 0) + 1
+            self._seq[key] = n
+        return n
+
+    # ---------------------------------------------------------------- metadata
+
+    def config(self, robot: str, config: Mapping[str, Any]) -> None:
+        """The effective config `robot` ran with (what `replay` re-runs the detector on)."""
+        self._mcap.write_metadata(f"{ch.META_CONFIG}/{robot}",
+                                  {"robot": robot, "config": json.dumps(config)})
+
+    def world(self, world: Mapping[str, Any]) -> None:
+        self._mcap.write_metadata(ch.META_WORLD, {"world": json.dumps(world)})
+
+    # ---------------------------------------------------------------- wire streams
+
+    def mag(self, robot: str, s: MagSample, log_ns: int) -> None:
+        self._json(robot, ch.MAG, {
+            "t": s.t, "seq": s.seq, "bx": s.bx, "by": s.by, "bz": s.bz,
+            "bx_ut": s.bx * T_TO_UT, "by_ut": s.by * T_TO_UT, "bz_ut": s.bz * T_TO_UT,
+            "yaw": s.yaw, "yaw_rate": s.yaw_rate}, log_ns)
+
+    def pose(self, robot: str, p: Pose, log_ns: int) -> None:
+        self._json(robot, ch.POSE, {"t": p.t, "seq": p.seq, "x": p.x, "y": p.y,
+                                    "yaw": p.yaw, "v": p.v, "omega": p.omega}, log_ns)
+        ts = _ts(log_ns)
+        q = _quat_z(p.yaw)
+        self._channel(robot, ch.POSE_IN_FRAME).log(fm.PoseInFrame(
+            timestamp=ts, frame_id=ch.WORLD_FRAME,
+            pose=fm.Pose(position=fm.Vector3(x=p.x, y=p.y, z=0.0), orientation=q)),
+            log_time=log_ns)
+        self._channel(robot, ch.TRANSFORM).log(fm.FrameTransform(
+            timestamp=ts, parent_frame_id=ch.WORLD_FRAME, child_frame_id=ch.robot_frame(robot),
+            translation=fm.Vector3(x=p.x, y=p.y, z=0.0), rotation=q), log_time=log_ns)
+
+    def plant_status(self, robot: str, s: PlantStatus, log_ns: int) -> None:
+        self._json(robot, ch.PLANT_STATUS, {
+            "t": s.t, "seq": s.seq, "tumbled": s.tumbled, "contact": s.contact,
+            "watchdog_stopped": s.watchdog_stopped, "faults": list(s.faults),
+            "counters": dict(s.counters)}, log_ns)
+
+    def wheels(self, robot: str, c: WheelCommand, log_ns: int) -> None:
+        self._json(robot, ch.WHEELS, {"t": c.t, "seq": c.seq, "left": c.left,
+                                      "right": c.right, "reason": c.reason}, log_ns)
+
+    def runtime_status(self, robot: str, t: float, seq: int, body: Mapping[str, Any],
+                       log_ns: int) -> None:
+        self._json(robot, ch.RUNTIME_STATUS, {"t": t, "seq": seq, "body": dict(body)}, log_ns)
+
+    def event(self, robot: str, t: float, seq: int, kind: str, body: Mapping[str, Any],
+              log_ns: int) -> None:
+        self._json(robot, ch.EVENTS, {"t": t, "seq": seq, "kind": kind, "body": dict(body)},
+                   log_ns)
+
+    # ---------------------------------------------------------------- runtime's view
+
+    def detection(self, robot: str, d: Detection, v: float | None, log_ns: int) -> None:
+        self._json(robot, ch.DETECTION, {
+            "t": d.t, "seq": d.seq, "flagged": d.flagged, "alpha": d.alpha,
+            "alpha_deg": math.degrees(d.alpha), "magnitude": d.magnitude,
+            "magnitude_ut": d.magnitude * T_TO_UT, "distance": _finite(d.distance),
+            "v": v}, log_ns)
+
+    def wheel_target(self, robot: str, t: float, left: float, right: float,
+                     max_decel: float, reason: str, log_ns: int) -> None:
+        self._json(robot, ch.WHEEL_TARGET, {
+            "t": t, "seq": self._next_seq(robot, ch.WHEEL_TARGET.name), "left": left,
+            "right": right, "max_decel": max_decel if math.isfinite(max_decel) else 1e9,
+            "reason": reason}, log_ns)
+
+    def transition(self, robot: str, wire: Mapping[str, Any], log_ns: int) -> None:
+        """A protocol transition in its event wire form (`journal.TransitionEvent`)."""
+        body = {k: wire.get(k) for k in ("from", "to", "reason", "alpha_deg", "turn",
+                                         "braked", "speed_at_detection_mps")}
+        pi = wire.get("intermediate")
+        body["intermediate"] = None if pi is None else [float(pi[0]), float(pi[1])]
+        self._json(robot, ch.TRANSITIONS, {
+            "t": float(wire.get("t_s", 0.0)),
+            "seq": self._next_seq(robot, ch.TRANSITIONS.name), **body}, log_ns)
+
+    def loops(self, robot: str, t: float, tasks: Mapping[str, Any], log_ns: int) -> None:
+        self._json(robot, ch.LOOPS, {"t": t, "seq": self._next_seq(robot, ch.LOOPS.name),
+                                     "tasks": dict(tasks)}, log_ns)
+
+    # ---------------------------------------------------------------- scene and log
+
+    def scene(self, robot: str, entities: list[fm.SceneEntity], log_ns: int) -> None:
+        self._channel(robot, ch.SCENE).log(fm.SceneUpdate(entities=entities),
+                                           log_time=log_ns)
+
+    def log(self, robot: str, level: str, message: str, name: str, log_ns: int) -> None:
+        lv = {"DEBUG": fm.LogLevel.Debug, "INFO": fm.LogLevel.Info,
+              "WARNING": fm.LogLevel.Warning, "ERROR": fm.LogLevel.Error,
+              "CRITICAL": fm.LogLevel.Fatal}.get(level, fm.LogLevel.Info)
+        self._channel(robot, ch.LOG).log(fm.Log(timestamp=_ts(log_ns), level=lv,
+                                                message=message, name=name),
+                                         log_time=log_ns)
+
+    # ---------------------------------------------------------------- closing
+
+    def close(self) -> None:
+        if self._server is not None:
+            self._server.stop()
+            self._server = None
+        self._mcap.close()
+
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
