@@ -59,12 +59,16 @@ class Emulator:
         self.seq = 0
         self.lock = threading.Lock()
         self.wheels: list[tuple[float, str]] = []
+        # An ideal ball: it moves at the speed last commanded (0.02 m/s until the first
+        # command), so a stop reads as still and the protocol moves on past STOPPING.
+        self.speed = 0.02
         self.server.on_wheels(self._on_wheels)  # on Zenoh's thread: we stamp at once
 
     def _on_wheels(self, cmd: Any) -> None:
         t = time.monotonic()
         with self.lock:
             self.wheels.append((t, cmd.reason))
+            self.speed = 0.5 * (cmd.left + cmd.right)
 
     def wheels_since(self, t0: float, reasons: set[str]) -> float | None:
         with self.lock:
@@ -83,7 +87,9 @@ class Emulator:
         now = time.monotonic()
         s = MagSample(now, self.seq, EARTH_BODY_T[0] + dx + n[0], EARTH_BODY_T[1] + dy + n[1],
                       EARTH_BODY_T[2] + n[2], 0.0, 0.0)
-        self.server.publish_pose(Pose(now, self.seq, 0.0, 0.0, 0.0, 0.02, 0.0))
+        with self.lock:
+            v = self.speed
+        self.server.publish_pose(Pose(now, self.seq, 0.0, 0.0, 0.0, v, 0.0))
         t_pub = time.monotonic()
         self.server.publish_mag(s)
         if self.seq % 8 == 0:
@@ -134,7 +140,7 @@ def _run_detections(em: Emulator, session: Any, rid: str, n: int, budget_s: floa
             raise BenchError("runtime did not resume tracking after goto (after "
                              f"{len(from_complete)} detections; mode {st.get('mode')}, "
                              f"avoid {st.get('avoid_mode')}, hold {st.get('hold')}, "
-                             f"safe_stop {st.get('safe_stop')})")
+                             f"safe_stop {st.get('safe_stop')}; flag {st.get('obstacle_flag')})")
         for _ in range(3):  # a few tracking samples, so the controller has a steady state
             tick(False)
         t_first = t_complete = None
