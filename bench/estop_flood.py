@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from bench.procs import BenchError, Fleet
+from bench.procs import BenchError, Fleet, call_retrying
 from virgort.config import ZenohConfig
 from virgort.transport import client, codec
 from virgort.transport.keys import RobotKeys
@@ -160,17 +160,6 @@ def timed_call(session: zenoh.Session, robot: str, verb: str,
     return client.parse_reply(payload), t0, t1
 
 
-def _ok(session: zenoh.Session, robot: str, verb: str, body: Any = None) -> Any:
-    deadline = time.monotonic() + 15.0
-    while True:
-        try:
-            return client.data_or_raise(client.call(session, robot, verb, body, timeout_s=2.0))
-        except Exception as exc:
-            if time.monotonic() > deadline:
-                raise BenchError(f"{verb}: {exc}") from exc
-            time.sleep(0.2)
-
-
 def _wait(pred: Any, timeout: float, what: str) -> None:
     deadline = time.monotonic() + timeout
     while not pred():
@@ -196,7 +185,8 @@ def measure(tries: int, robot: str = "r1", flood_hz: float = FLOOD_HZ,
         watch = WheelWatch(session, robot)
         flooder: Flooder | None = None
         try:
-            _wait(lambda: _ok(session, robot, "status").get("link_ok"), 15, "no plant link")
+            _wait(lambda: call_retrying(session, robot, "status").get("link_ok"), 15,
+                  "no plant link")
             # Each try: drive, flood, estop, reset. The flood runs across all tries.
             flooder = Flooder(fleet, robot, flood_hz, seconds=30.0 + 5.0 * tries)
             flooder.wait_started()

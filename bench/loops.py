@@ -17,11 +17,11 @@ from typing import Any
 
 from bench.bare_loop import grid_jitter
 from bench.procs import BenchError, Fleet, cpu_seconds
+from bench.procs import call_retrying as _call
 from virgort.config import VirgoConfig, ZenohConfig
 from virgort.control.avoidance import Mode
-from virgort.errors import VirgortError
 from virgort.runtime.mission import MissionOutcome
-from virgort.transport import client, codec
+from virgort.transport import codec
 from virgort.transport.keys import robot_of
 from virgort.transport.session import open_session
 
@@ -58,18 +58,6 @@ class WheelStream:
 def _session(hub: str) -> Any:
     return open_session(ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,),
                                     multicast_scouting=False))
-
-
-def _call(session: Any, rid: str, verb: str, body: Any = None, timeout: float = 15.0) -> Any:
-    """One command, retried while the runtime is not reachable yet."""
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            return client.data_or_raise(client.call(session, rid, verb, body, timeout_s=2.0))
-        except VirgortError as exc:
-            if time.monotonic() > deadline:
-                raise BenchError(f"{rid} {verb}: {exc}") from exc
-            time.sleep(0.2)
 
 
 def _wait_moving(session: Any, rids: list[str], timeout: float) -> None:

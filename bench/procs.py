@@ -14,7 +14,10 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
+from virgort.errors import VirgortError
+from virgort.transport import client
 from virgort.transport.session import free_tcp_port
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
@@ -118,3 +121,16 @@ class Fleet:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def call_retrying(session: Any, rid: str, verb: str, body: Any = None,
+                  timeout: float = 15.0) -> Any:
+    """One command's reply data, asked again while the runtime is not reachable yet."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return client.data_or_raise(client.call(session, rid, verb, body, timeout_s=2.0))
+        except VirgortError as exc:
+            if time.monotonic() > deadline:
+                raise BenchError(f"{rid} {verb}: {exc}") from exc
+            time.sleep(0.2)

@@ -21,8 +21,9 @@ import numpy as np
 import zenoh
 
 from bench.echo import PING, PONG
-from bench.loops import _call, _session
+from bench.loops import _session
 from bench.procs import BenchError, Fleet
+from bench.procs import call_retrying as _call
 from virgort.config import VirgoConfig, ZenohConfig
 from virgort.detector import Detector
 from virgort.errors import VirgortError
