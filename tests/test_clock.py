@@ -66,3 +66,27 @@ def test_monotonic_clock_sleeps_real_time() -> None:
         return clock.now() - deadline
 
     assert run_real(main()) >= 0.0
+
+
+def test_run_real_runs_on_uvloop_and_says_so_when_it_cannot() -> None:
+    """uvloop is a dependency: the daemons' loop is uvloop's; where it cannot be
+    imported they run on asyncio's default loop and log a warning saying so."""
+    import subprocess
+    import sys
+
+    probe = ("import asyncio, logging, sys\n"
+             "logging.basicConfig(level=logging.WARNING)\n"
+             "{block}"
+             "from virgort.runtime.clock import run_real\n"
+             "async def main():\n"
+             "    return type(asyncio.get_running_loop()).__module__\n"
+             "print(run_real(main()))\n")
+    with_uv = subprocess.run([sys.executable, "-c", probe.format(block="")],
+                             capture_output=True, text=True, timeout=60, check=True)
+    assert with_uv.stdout.strip().startswith("uvloop"), with_uv.stdout
+    assert "uvloop is not installed" not in with_uv.stderr
+    without = subprocess.run(
+        [sys.executable, "-c", probe.format(block="sys.modules['uvloop'] = None\n")],
+        capture_output=True, text=True, timeout=60, check=True)
+    assert without.stdout.strip().startswith("asyncio"), without.stdout
+    assert "uvloop is not installed" in without.stderr, without.stderr

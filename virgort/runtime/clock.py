@@ -9,10 +9,13 @@ as fast as the CPU allows and always in the same order.
 from __future__ import annotations
 
 import asyncio
+import logging
 import selectors
 import time
 from collections.abc import Coroutine
 from typing import Any, Protocol, TypeVar
+
+log = logging.getLogger("virgort.runtime")
 
 T = TypeVar("T")
 
@@ -140,7 +143,8 @@ def run_real(main: Coroutine[Any, Any, T], *, use_uvloop: bool = True) -> T:
             import uvloop
 
             factory = uvloop.new_event_loop
-        except ImportError:  # uvloop is optional: the default loop is only less punctual
-            factory = None
+        except ImportError:  # a dependency, but a platform may lack it: say so, run on
+            log.warning("uvloop is not installed: running on asyncio's default loop, "
+                        "which is less punctual and costs more CPU (docs/performance.md)")
     with asyncio.Runner(loop_factory=factory) as runner:
         return runner.run(main)
