@@ -12,6 +12,7 @@ from typing import Any
 
 import zenoh
 
+from virgort.cli import fleet_cmd
 from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, robot_cfg
 from virgort.errors import CommandError, UsageError
 from virgort.runtime.mission import MissionOutcome
@@ -36,7 +37,11 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                        "                           1 not or superseded, 2 timeout/error)\n"
                        "  call VERB --payload TEXT send TEXT unchanged, print the raw reply\n"
                        "  call VERB --payload-file FILE|-  the same, read from FILE or stdin")
-    p.add_argument("--robot", metavar="ID", help="robot id (default: config robot_id)")
+    p.add_argument("--robot", metavar="ID", help="robot id (default: config robot_id); "
+                   "a pattern with '*' (e.g. 'r*') sends stop/resume/estop/reset/status "
+                   "to every matching robot in one query and lists each reply")
+    p.add_argument("--all", action="store_true", dest="all_robots",
+                   help="every robot: the same as --robot '*'")
     p.add_argument("--json", action="store_true", help="print the reply as JSON")
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="reply timeout (wait-idle: mission timeout, default 60 s)")
@@ -190,15 +195,20 @@ def _call_payload(args: argparse.Namespace) -> tuple[str, bytes]:
 
 
 def cmd_cmd(args: argparse.Namespace) -> int:
+    fleet = fleet_cmd.is_fleet(args.robot, args.all_robots)
     try:
         _check_cmd_args(args)
-        cfg = robot_cfg(args, args.robot)
+        chunk = fleet_cmd.chunk_of(args.robot, args.all_robots, args.verb) if fleet else ""
+        cfg = robot_cfg(args, None if fleet else args.robot)
     except UsageError as exc:
         sys.stderr.write(f"virgort cmd: error: {exc}\n")
         return EXIT_USAGE
     zc = zenoh_config_from_args(cfg.zenoh, args)
     rid = cfg.robot_id
     timeout_s = cfg.commands.reply_timeout_s if args.timeout is None else args.timeout
+    if fleet:
+        with open_session(zc) as session:
+            return fleet_cmd.run_fleet(session, chunk, args.verb, timeout_s, args.json)
     try:
         if args.verb == "call":
             call_verb, raw = _call_payload(args)

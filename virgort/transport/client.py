@@ -14,7 +14,7 @@ import zenoh
 
 from virgort.errors import CommandError
 from virgort.transport.commands import parse_reply
-from virgort.transport.keys import RobotKeys
+from virgort.transport.keys import ALIVE_RUNTIME, CMD_PREFIX, ROOT, RobotKeys, robot_of
 
 
 def query_raw(session: zenoh.Session, key: str, payload: bytes | None,
@@ -33,15 +33,52 @@ def query_raw(session: zenoh.Session, key: str, payload: bytes | None,
         raise CommandError("internal", f"query {key} failed: {exc}") from exc
 
 
+def _payload(body: Any) -> bytes | None:
+    return (json.dumps(body, separators=(",", ":"), allow_nan=True).encode()
+            if body is not None else None)
+
+
+def call_fleet(session: zenoh.Session, chunk: str, verb: str, body: Any = None, *,
+               timeout_s: float = 3.0) -> dict[str, dict]:
+    """One query to every robot whose id matches `chunk` (`keys.robot_chunk`): each
+    replying robot's parsed reply, by robot id (each runtime replies on its own key)."""
+    key = f"{ROOT}/{chunk}/{CMD_PREFIX}/{verb}"
+    out: dict[str, dict] = {}
+    try:
+        replies = session.get(key, payload=_payload(body), timeout=timeout_s,
+                              target=zenoh.QueryTarget.ALL,
+                              consolidation=zenoh.ConsolidationMode.NONE)
+        for reply in replies:
+            if reply.ok is None:
+                continue
+            rid = robot_of(str(reply.ok.key_expr))
+            if rid is not None and rid not in out:
+                out[rid] = parse_reply(reply.ok.payload.to_bytes())
+    except zenoh.ZError as exc:
+        raise CommandError("internal", f"query {key} failed: {exc}") from exc
+    return out
+
+
+def live_runtimes(session: zenoh.Session, chunk: str, timeout_s: float = 1.0) -> set[str]:
+    """The robots matching `chunk` that have a runtime alive (their liveliness tokens)."""
+    out: set[str] = set()
+    try:
+        for reply in session.liveliness().get(f"{ROOT}/{chunk}/{ALIVE_RUNTIME}/**",
+                                              timeout=timeout_s):
+            if reply.ok is not None and (rid := robot_of(str(reply.ok.key_expr))):
+                out.add(rid)
+    except zenoh.ZError as exc:
+        raise CommandError("internal", f"liveliness query failed: {exc}") from exc
+    return out
+
+
 def call(session: zenoh.Session, robot_id: str, verb: str, body: Any = None, *,
          timeout_s: float = 3.0, raw: bytes | None = None) -> dict:
     """Send `verb` with `body` (JSON-encoded) or `raw` bytes; the parsed reply dict.
 
     Raises CommandError("internal") if no reply comes (no robot, or access denied)."""
     key = RobotKeys(robot_id).cmd(verb)
-    payload = raw if raw is not None else (
-        json.dumps(body, separators=(",", ":"), allow_nan=True).encode() if body is not None
-        else None)
+    payload = raw if raw is not None else _payload(body)
     t0 = time.monotonic()
     replies = query_raw(session, key, payload, timeout_s)
     if not replies:

@@ -29,7 +29,7 @@ from virgort.config import CommandsConfig
 from virgort.errors import CommandError, ConfigError, VirgortError
 from virgort.transport import codec
 from virgort.transport.codec import jsonable
-from virgort.transport.keys import VERBS, RobotKeys, verb_of
+from virgort.transport.keys import VERB_RE, VERBS, RobotKeys, verb_of
 from virgort.transport.publisher import RuntimePublisher as RuntimePublisher  # moved there
 
 log = logging.getLogger(__name__)
@@ -207,8 +207,12 @@ class CommandServer:
             self.counters[name] += 1
 
     def _answer(self, query: zenoh.Query, payload: bytes) -> None:
+        # On this robot's own key, so the querier of a fleet command (`virgo/r$*/cmd/
+        # estop`) can tell whose reply it is; a plain query's key is that key already.
+        verb = verb_of(str(query.key_expr))
+        key = self.keys.cmd(verb) if verb is not None and VERB_RE.match(verb) else query.key_expr
         try:
-            query.reply(query.key_expr, payload)
+            query.reply(key, payload)
         except zenoh.ZError as exc:  # the querier went away; nothing more to do
             log.debug("reply not sent: %s", exc)
         finally:

@@ -14,6 +14,8 @@ ROOT = "virgo"
 # Robot ids are path segments: no '/', no Zenoh wildcards ('*', '$', '?', '#').
 ROBOT_ID_RE = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
 VERB_RE = re.compile(r"^[a-z][a-z0-9_-]{0,31}$")
+# A robot-id glob for fleet commands: id characters and '*' (any run of them).
+ROBOT_GLOB_RE = re.compile(r"^[A-Za-z0-9_*-]{1,32}$")
 
 # Relative keys under virgo/<robot>/ (docs/zenoh.md lists each payload).
 SENSOR_MAG = "sensor/mag"
@@ -30,6 +32,14 @@ ALIVE_RUNTIME = "alive/runtime"
 ALIVE_PLANT = "alive/plant"
 
 VERBS = ("goto", "waypoints", "stop", "resume", "estop", "reset", "status", "config")
+
+
+def robot_chunk(glob: str) -> str:
+    """A robot-id glob (`r*`, `*`, `lab-*-a`) as one Zenoh key chunk (`r$*`, `*`,
+    `lab-$*-a`); ValueError if it is not one."""
+    if not isinstance(glob, str) or not ROBOT_GLOB_RE.match(glob) or "**" in glob:
+        raise ValueError(f"invalid robot pattern {glob!r}: use [A-Za-z0-9_-] and '*'")
+    return "*" if glob == "*" else glob.replace("*", "$*")
 
 
 def check_robot_id(robot_id: str) -> str:
