@@ -212,3 +212,22 @@ def test_randomize_keeps_boxes_in_a_narrow_sector():
     for seed in range(10):
         variant = randomize(base, np.random.default_rng(seed), sector_deg=20.0)
         check_variant(base, variant, sector_deg=20.0)
+
+
+
+def test_a_multi_robot_scenario_runs_each_runtime_under_its_robot_id():
+    """Each robot's runtime has its own robot id (not the config's `r1` for all), so the
+    progress lines of `virgort scenario` (and its status and logs) say which robot."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-m", "virgort", "scenario",
+                          "config/scenarios/multi_robot.toml"], cwd=root,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode in (0, 1), out.stderr
+    lines = [ln for ln in out.stderr.splitlines() if ln.strip().startswith("t =")]
+    assert lines, out.stderr
+    for ln in lines:
+        ids = [w.split(":")[0] for w in ln.split()[4:]]
+        assert ids == ["r1", "r2", "r3"], ln

@@ -192,10 +192,12 @@ def run_scenario(
         runtimes: list[Runtime] = []
         ids: list[str] = []
         for plan in plans:
-            rcfg = cfg
+            # Each runtime under its own robot's id (its logs, status and progress say
+            # which robot), and the robot's own cruise speed when several share a world.
+            over: dict[str, object] = {} if plan.id == cfg.robot_id else {"robot_id": plan.id}
             if plan.cruise_speed_mps is not None and len(plans) > 1:
-                rcfg = with_overrides(cfg, {"controller": {
-                    "cruise_speed_mps": plan.cruise_speed_mps}})
+                over["controller"] = {"cruise_speed_mps": plan.cruise_speed_mps}
+            rcfg = with_overrides(cfg, over) if over else cfg
             plant = InProcessPlant(world, plan.id, clock, steps_world=False)
             rt = Runtime(rcfg, plant, clock)
             rt.set_waypoints([(w.x_m, w.y_m) for w in plan.waypoints])
