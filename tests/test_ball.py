@@ -136,3 +136,46 @@ def test_params_from_config_are_the_plants_keys() -> None:
     assert p.watchdog_decel_mps2 == cfg.sim.watchdog_decel_mps2
     assert p.motor_accel_mps2 == cfg.sim.motor_accel_mps2
     assert p.watchdog is cfg.sim.watchdog
+
+
+# (|v| before the step, target, `then` = (|v| a window ago, time since)) → tumbled
+WINDOW: list[tuple[float, float, tuple[float, float] | None, bool]] = [
+    # a 3 mm/s drop in one step (two ramp commands delivered together): 0.6 m/s² over
+    # the step alone would tumble it ...
+    (0.058, 0.055, None, True),
+    # ... but within a 0.15 m/s² ramp it is 0.15 m/s² + 3 mm/s / 50 ms on average: no
+    (0.058, 0.055, (0.0655, 0.05), False),
+    # an abrupt stop (2 m/s², 10 mm/s a step) from 5 cm/s: after 2 steps, 0.3 m/s² over
+    # the window, not yet; after 3, 0.7 m/s²: it falls within the window
+    (0.04, 0.0, (0.05, 0.05), False),
+    (0.025, 0.0, (0.05, 0.05), True),
+    # the speed a window ago decides "above the stability speed", not the speed now
+    (0.025, 0.0, (0.044, 0.05), False),
+]
+
+
+@pytest.mark.parametrize(("v", "target", "then", "tumbled"), WINDOW)
+def test_the_tumble_law_judges_the_speed_lost_over_a_window(
+        v: float, target: float, then: tuple[float, float] | None, tumbled: bool) -> None:
+    new, ev = step_ball(ball(v), Drive(target, target, 0.0, True), DT, P, then)
+    assert (ev is not None) is tumbled, (new, ev)
+    assert new.tumbled is tumbled
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("hz", [200, 400, 1000])
+def test_the_tumble_law_does_not_change_with_the_physics_rate(hz: int) -> None:
+    """fast_approach (6 cm/s at a box): the protocol's 0.15 m/s² brake never tumbles the
+    ball, at any physics rate; an abrupt stop from 6 cm/s (the threshold set above the
+    cruise speed) always does. Judged per step, 400 Hz and more tumbled the braking ball."""
+    from virgort.harness import run_scenario, scenario_config
+    from virgort.sim.scenario import load_scenario
+
+    scen = load_scenario("config/scenarios/fast_approach.toml")
+    for stability, tumbles in ((None, False), (0.062, True)):
+        sets = [f"sim.physics_hz={hz}"]
+        if stability is not None:
+            sets.append(f"avoidance.stability_speed_mps={stability}")
+        cfg = scenario_config(scen, overrides=sets)
+        r = run_scenario(scen, cfg).robots[0]
+        assert r.tumbled is tumbles, (hz, stability, r)
