@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
 
@@ -28,10 +28,14 @@ from virgort.config import (
 from virgort.errors import ConfigError, ScenarioError
 from virgort.runtime.clock import LoopClock, run_virtual
 from virgort.runtime.mission import MissionOutcome
+from virgort.runtime.plant import Plant
 from virgort.runtime.runtime import Runtime
 from virgort.sim.plant import InProcessPlant, run_world
 from virgort.sim.scenario import Scenario, SimSection, load_scenario
 from virgort.sim.world import SimWorld
+
+if TYPE_CHECKING:
+    from virgort.record.scenario import ScenarioRecorder
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "config" / "scenarios"
 
@@ -181,12 +185,21 @@ def run_scenario(
     *,
     progress: Callable[[str], None] | None = None,
     name: str | None = None,
+    record: str | Path | None = None,
 ) -> ScenarioResult:
-    """Run `scen` to its end (every mission over, or `sim.duration_s`) and report."""
+    """Run `scen` to its end (every mission over, or `sim.duration_s`) and report;
+    `record`: also write the runtimes' own view to this MCAP file (sim time as log time;
+    the run itself is the same with or without)."""
     wall0 = time.perf_counter()
+    recorder: ScenarioRecorder | None = None
 
     async def main() -> tuple[float, SimWorld, list[tuple[str, Runtime]]]:
+        nonlocal recorder
         clock = LoopClock()
+        if record is not None:  # (imported here: foxglove-sdk only when recording)
+            from virgort.record.scenario import ScenarioRecorder
+
+            recorder = ScenarioRecorder(record, scen, cfg, clock)
         world = scen.build_world(cfg)
         plans = scen.plans(cfg.robot_id)
         runtimes: list[Runtime] = []
@@ -196,8 +209,12 @@ def run_scenario(
             if plan.cruise_speed_mps is not None and len(plans) > 1:
                 rcfg = with_overrides(cfg, {"controller": {
                     "cruise_speed_mps": plan.cruise_speed_mps}})
-            plant = InProcessPlant(world, plan.id, clock, steps_world=False)
+            plant: Plant = InProcessPlant(world, plan.id, clock, steps_world=False)
+            if recorder is not None:
+                plant = recorder.plant(plan.id, plant)
             rt = Runtime(rcfg, plant, clock)
+            if recorder is not None:
+                recorder.attach(plan.id, rt)
             rt.set_waypoints([(w.x_m, w.y_m) for w in plan.waypoints])
             runtimes.append(rt)
             ids.append(plan.id)
@@ -210,6 +227,8 @@ def run_scenario(
             next_report = 10.0
             while clock.now() - t0 < duration:
                 await clock.sleep(0.1)
+                if recorder is not None:
+                    recorder.tick()
                 elapsed = clock.now() - t0
                 idle = all(rt.mission_state is not MissionOutcome.ACTIVE for rt in runtimes)
                 if elapsed > 1.0 and idle:
@@ -225,10 +244,16 @@ def run_scenario(
                 rt.shutdown()
             for t in tasks:
                 await t
+            if recorder is not None:
+                recorder.tick(force=True)
             sim_task.cancel()
         return clock.now() - t0, world, list(zip(ids, runtimes, strict=True))
 
-    sim_time, world, runtimes = run_virtual(main())
+    try:
+        sim_time, world, runtimes = run_virtual(main())
+    finally:
+        if recorder is not None:
+            recorder.close()
     wall = time.perf_counter() - wall0
     plans = {p.id: p for p in scen.plans(cfg.robot_id)}
     outcomes = []
@@ -271,9 +296,11 @@ def load_and_run(
     config_file: str | None = None,
     overrides: list[str] | tuple[str, ...] = (),
     progress: Callable[[str], None] | None = None,
+    record: str | Path | None = None,
 ) -> ScenarioResult:
     """Load, configure (`scenario_config`; `--set sim.duration_s` shortens the run) and run."""
     scen = load_scenario(path)
     scen, rest = split_overrides(scen, overrides)
     cfg = scenario_config(scen, config_file=config_file, overrides=rest, source=str(path))
-    return run_scenario(scen, cfg, progress=progress, name=scen.name or Path(path).stem)
+    return run_scenario(scen, cfg, progress=progress, name=scen.name or Path(path).stem,
+                        record=record)

@@ -127,3 +127,43 @@ def progress(msg: str) -> None:
     """Progress for long jobs goes to stderr, so stdout stays clean for --json."""
     sys.stderr.write(msg + "\n")
     sys.stderr.flush()
+
+
+def check_output_file(path: str, flag: str) -> None:
+    """Refuse, before any work, an output file that cannot be written: its folder
+    missing or not writable, or the path a folder (UsageError naming `flag`)."""
+    from pathlib import Path
+
+    p = Path(path)
+    folder = p.parent if str(p.parent) else Path(".")
+    why = None
+    if p.is_dir():
+        why = "is a directory"
+    elif not folder.is_dir():
+        why = f"no such directory: {folder}"
+    else:
+        try:  # (as root, os.access says yes to /proc: try it)
+            existed = p.exists()
+            with p.open("ab"):
+                pass
+            if not existed:
+                p.unlink()
+        except OSError as exc:
+            why = f"cannot write: {exc.strerror or exc}"
+    if why is not None:
+        raise UsageError(f"{flag} {path}: {why}", field=flag.lstrip("-"))
+
+
+def check_output_dir(path: str, flag: str) -> None:
+    """Refuse a folder for output files that is a file, or cannot be made or written."""
+    import os
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{flag} {path}: cannot create the folder: {exc.strerror or exc}",
+                         field=flag.lstrip("-")) from exc
+    if not os.access(p, os.W_OK):
+        raise UsageError(f"{flag} {path}: not writable", field=flag.lstrip("-"))

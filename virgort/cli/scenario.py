@@ -13,7 +13,15 @@ from typing import Any
 
 import numpy as np
 
-from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, print_json, progress, ranged
+from virgort.cli.common import (
+    EXIT_FAIL,
+    EXIT_OK,
+    EXIT_USAGE,
+    check_output_file,
+    print_json,
+    progress,
+    ranged,
+)
 from virgort.config import VirgoConfig, load_config
 from virgort.errors import ConfigError
 from virgort.harness import (
@@ -40,6 +48,9 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     p.add_argument("--json", action="store_true", help="print the JSON summary on stdout")
     p.add_argument("--plot", metavar="PNG", help="write a figure of the run")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--record", metavar="FILE.mcap",
+                   help="also record the runtime's own view to this MCAP file (simulated "
+                   "time as log time; docs/recording.md)")
     p.set_defaults(func=_scenario)
 
     b = sub.add_parser(
@@ -77,10 +88,12 @@ def _scenario(args: argparse.Namespace) -> int:
         from virgort.cli.plots import check_plot_path
 
         check_plot_path(args.plot)  # now, not after the run
+    if args.record:
+        check_output_file(args.record, "--record")
     try:
         result = load_and_run(
             args.file, config_file=args.config, overrides=args.overrides,
-            progress=None if args.quiet else progress,
+            progress=None if args.quiet else progress, record=args.record,
         )
     except ConfigError as exc:
         sys.stderr.write(f"virgort: error: {exc}\n")

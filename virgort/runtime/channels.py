@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Generic, TypeVar
 
@@ -59,6 +60,14 @@ class Latest(Generic[T]):
         # until a reader on the loop takes them: no loop wake-up per value.
         self._inbox: deque[tuple[T, float | None]] = deque(maxlen=1)
         self._stamp_in_thread = isinstance(clock, MonotonicClock)
+        self._tap: Callable[[T], None] | None = None
+
+    def tap(self, fn: Callable[[T], None] | None) -> None:
+        """Hand every value given to this channel to `fn` as well (a recorder; None: no
+        more), as it is given: in `send`, on the loop, and in `post_threadsafe`, in the
+        poster's thread, whether a reader takes the value or not. `fn` must be quick and
+        must not raise; without a tap the channel costs what it did."""
+        self._tap = fn
 
     def post_threadsafe(self, value: T) -> None:
         """From any thread: make `value` the newest item without waking the event loop.
@@ -68,6 +77,8 @@ class Latest(Generic[T]):
         clock (else the time a reader takes it). Waiters in `wait_newer` are not woken:
         use `loop.call_soon_threadsafe(channel.send, value)` for event-driven readers.
         """
+        if self._tap is not None:
+            self._tap(value)
         self._inbox.append((value, time.monotonic() if self._stamp_in_thread else None))
 
     def _pull(self) -> None:
@@ -75,10 +86,15 @@ class Latest(Generic[T]):
             value, t = self._inbox.popleft()
         except IndexError:
             return
-        self.send(value, t=t)
+        self._put(value, t)  # (tapped when it was posted)
 
     def send(self, value: T, *, t: float | None = None) -> Stamped[T]:
         """Publish `value` (stamped now, or at `t` when the source measured it)."""
+        if self._tap is not None:
+            self._tap(value)
+        return self._put(value, t)
+
+    def _put(self, value: T, t: float | None) -> Stamped[T]:
         if self._closed:
             raise ChannelClosed(f"channel {self.name!r} is closed")
         if self._unread:

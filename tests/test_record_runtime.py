@@ -1,0 +1,132 @@
+"""The runtime's own view recorded: `virgort scenario --record`, `batch
+--record-failures DIR` and `virgort run --record`, read back with the `mcap` library."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tests.helpers import ROOT
+from virgort.config import VirgoConfig
+from virgort.detector import Detector
+from virgort.harness import load_and_run
+from virgort.messages import MagSample
+from virgort.record import channels as ch
+from virgort.record.reader import load
+
+SCEN = ROOT / "config" / "scenarios"
+PAPER_RIGHT = SCEN / "paper_right.toml"
+RUNTIME_VIEW = {c.name for c in ch.CHANNELS}  # a scenario's runtime writes every channel
+
+
+def virgort(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "virgort", *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=timeout)
+
+
+def _timing_free(summary: dict) -> dict:
+    return {k: v for k, v in summary.items() if k not in ("wall_time_s", "realtime_factor")}
+
+
+@pytest.fixture(scope="module")
+def paper_right(tmp_path_factory):
+    """paper_right run twice in-process, once recorded: (plain, recorded, loaded file)."""
+    path = tmp_path_factory.mktemp("rec") / "paper_right.mcap"
+    plain = load_and_run(PAPER_RIGHT)
+    recorded = load_and_run(PAPER_RIGHT, record=path)
+    return plain, recorded, load(path)
+
+
+def test_scenario_recording_has_every_channel_and_no_gap(paper_right) -> None:
+    """Every channel of the table is in the file under /virgo/r1/, with its Foxglove
+    schema where it has one, and no numbered stream misses a sequence number."""
+    _, _, rec = paper_right
+    topics = {c.topic_for("r1"): c for c in ch.CHANNELS}
+    assert {topics[t].name for t in rec.counts if t in topics} == RUNTIME_VIEW
+    for topic, spec in topics.items():
+        if spec.foxglove is not None:
+            assert rec.schemas[topic] == (spec.foxglove, "protobuf")
+    gaps = rec.seq_gaps()
+    assert set(gaps) == {("r1", c.name) for c in ch.CHANNELS if c.seq}
+    assert all(n == 0 for n in gaps.values()), gaps
+
+
+def test_recording_does_not_change_the_run(paper_right) -> None:
+    """The scenario's JSON is the same with and without --record (timing aside)."""
+    plain, recorded, _ = paper_right
+    assert _timing_free(plain.summary()) == _timing_free(recorded.summary())
+
+
+def test_one_verdict_per_consumed_sample_and_replay_reproduces_them(paper_right) -> None:
+    """As many verdicts as samples the sensing task consumed (its own channel counters
+    in the last status record), and the detector re-run on the recorded samples and v
+    with the recorded config gives every recorded verdict exactly."""
+    _, _, rec = paper_right
+    mags, dets = rec.stream("r1", "mag"), rec.stream("r1", "detection")
+    last = rec.stream("r1", "runtime_status")[-1].data["body"]["channels"]
+    assert len(mags) == len(dets) == last["mag"]["received"] == last["detection"]["sent"]
+    assert [m.data["seq"] for m in mags] == [d.data["seq"] for d in dets]
+    cfg = VirgoConfig.model_validate(rec.config("r1"))
+    det = Detector(cfg.detector)
+    flagged = 0
+    for m, d in zip(mags, dets, strict=True):
+        s = m.data
+        out = det.update(MagSample(s["t"], s["seq"], s["bx"], s["by"], s["bz"], s["yaw"],
+                                   s["yaw_rate"]), d.data["v"])
+        assert (out.flagged, out.alpha, out.magnitude) == (
+            d.data["flagged"], d.data["alpha"], d.data["magnitude"])
+        flagged += out.flagged
+    assert flagged > 0  # the obstacle was seen: the comparison covers flagged verdicts
+
+
+def test_transitions_carry_the_intermediate_waypoint(paper_right) -> None:
+    """The protocol's transitions are in the file in order, the turn with its P_I, the
+    same P_I as the scenario report's; P_I and the detection point are in the scene."""
+    _, recorded, rec = paper_right
+    steps = [(m.data["from"], m.data["to"]) for m in rec.stream("r1", "transitions")]
+    assert ("tracking", "stopping") in steps or ("tracking", "braking") in steps
+    turning = [m.data for m in rec.stream("r1", "transitions") if m.data["to"] == "turning"]
+    assert len(turning) == 1
+    expect = recorded.summary()["avoidance_events"][0]["intermediate"]
+    assert [round(c, 4) for c in turning[0]["intermediate"]] == expect
+    assert rec.counts["/virgo/r1/scene"] >= 3  # the world, the detection point, P_I
+    kinds = [m.data["kind"] for m in rec.stream("r1", "events")]
+    assert kinds.count("transition") == len(steps) and "mission" in kinds
+
+
+def test_config_and_world_metadata(paper_right) -> None:
+    """The effective config (as `config show --json`) and the world are in the file."""
+    _, recorded, rec = paper_right
+    cfg = rec.config("r1")
+    assert cfg is not None
+    assert cfg["detector"] == recorded.config.model_dump(mode="json")["detector"]
+    assert cfg == recorded.config.model_dump(mode="json")
+    world = rec.world()
+    assert world is not None
+    assert [(o["x_m"], o["y_m"], o["size_m"]) for o in world["obstacles"]] == [(0.4, -0.05, 0.08)]
+    assert world["robots"][0]["waypoints"] == [[0.8, 0.0]]
+
+
+def test_record_path_that_cannot_be_written_is_one_line(tmp_path) -> None:
+    """A missing folder, a folder as the file: exit 2, one line naming --record."""
+    for bad in (tmp_path / "missing" / "x.mcap", tmp_path):
+        res = virgort("scenario", str(PAPER_RIGHT), "--quiet", "--record", str(bad))
+        assert res.returncode == 2, res.stderr
+        assert "--record" in res.stderr and "Traceback" not in res.stderr
+        assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_scenario_cli_records(tmp_path) -> None:
+    """`virgort scenario FILE --record OUT` writes a readable file and the same JSON."""
+    out = tmp_path / "run.mcap"
+    res = virgort("scenario", str(SCEN / "no_obstacle.toml"), "--json", "--quiet",
+                  "--record", str(out))
+    assert res.returncode == 0, res.stderr
+    rec = load(out)
+    assert rec.metadata[ch.META_RECORDING]["kind"] == "scenario"
+    poses = rec.stream("r1", "pose")
+    # sim time as log time: the last pose is logged at the end of the run
+    assert abs(poses[-1].log_ns / 1e9 - json.loads(res.stdout)["sim_time_s"]) < 0.1

@@ -1,0 +1,272 @@
+"""The runtime's own view, recorded (`run --record`, `scenario --record`).
+
+A `RuntimeTap` writes one robot's runtime to a `Recording` without the runtime knowing
+(it keeps its 15 records and its 400 lines): the plant it is built with is wrapped
+(`TappedPlant`: the wheel commands it sends, and taps on the ports where the plant
+delivers pose and plant status), and `attach` puts a detector that reports its verdicts
+in the place of the runtime's (every magnetometer sample the sensing task consumed, the
+verdict and the speed `v` it was given), a tap on the controller's wheel-target channel,
+and a journal listener (events, protocol transitions with P_I). Status and loop
+statistics are sampled at a low rate by the caller (`sample`: the scenario loop's own
+ticks, or `sampling` as a task of `run`). Nothing here may stop the control: an error
+while writing is logged once, counted, and the run goes on.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+from virgort.control.avoidance import WheelTarget
+from virgort.detector import Detector
+from virgort.messages import Detection, MagSample, PlantStatus, Pose, WheelCommand
+from virgort.record import scene
+from virgort.record.writer import Recording
+from virgort.runtime.journal import DetectionRecord
+from virgort.runtime.plant import Plant, PlantPorts
+
+if TYPE_CHECKING:
+    from virgort.config import DetectorConfig
+    from virgort.runtime.clock import Clock
+    from virgort.runtime.runtime import Runtime
+
+log = logging.getLogger("virgort.record")
+
+STATUS_HZ = 2.0  # runtime status and loop statistics, per second of the runtime's clock
+
+
+def jsonable(obj: Any) -> Any:
+    """`obj` with every non-finite float as None and tuples as lists (strict JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    return obj
+
+
+class _TappedDetector(Detector):
+    """The runtime's detector, reporting each (sample, v, verdict) as it decides."""
+
+    def __init__(self, cfg: DetectorConfig,
+                 report: Callable[[MagSample, float | None, Detection], None]) -> None:
+        super().__init__(cfg)
+        self._report = report
+
+    def update(self, s: MagSample, v: float | None = None) -> Detection:
+        det = super().update(s, v)
+        self._report(s, v, det)
+        return det
+
+
+class TappedPlant:
+    """A `Plant` that records what goes through it: the wheel commands the drivetrain
+    sends, and (tapped on the ports) every pose and plant status delivered."""
+
+    def __init__(self, inner: Plant, tap: RuntimeTap) -> None:
+        self.inner = inner
+        self._tap = tap
+
+    async def run(self, ports: PlantPorts) -> None:
+        ports.pose.tap(self._tap.on_pose)
+        ports.status.tap(self._tap.on_plant_status)
+        try:
+            await self.inner.run(ports)
+        finally:
+            ports.pose.tap(None)
+            ports.status.tap(None)
+
+    def command_wheels(self, cmd: WheelCommand) -> None:
+        self.inner.command_wheels(cmd)  # the robot first; a failure here is the runtime's
+        self._tap.on_wheels(cmd)
+
+    def link_ok(self) -> bool:
+        return self.inner.link_ok()
+
+    def conflicts(self) -> tuple[str, ...]:
+        return self.inner.conflicts()
+
+
+class LogTap(logging.Handler):
+    """The process's log lines (those its level lets through) on a robot's log channel."""
+
+    def __init__(self, rec: Recording, robot: str, log_ns: Callable[[], int]) -> None:
+        super().__init__()
+        self._rec, self._robot, self._log_ns = rec, robot, log_ns
+        self._busy = False
+        self.failures = 0
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if self._busy:  # a line logged while writing one (a failure of ours): not again
+            return
+        self._busy = True
+        try:
+            self._rec.log(self._robot, record.levelname, record.getMessage(), record.name,
+                          self._log_ns())
+        except Exception:
+            self.failures += 1
+        finally:
+            self._busy = False
+
+    def install(self) -> LogTap:
+        logging.getLogger("virgort").addHandler(self)
+        return self
+
+    def remove(self) -> None:
+        logging.getLogger("virgort").removeHandler(self)
+
+
+class RuntimeTap:
+    """One robot's runtime view into `rec`, stamped with `log_ns()` (ns: wall time for
+    `run`, the simulated time for scenarios)."""
+
+    def __init__(self, rec: Recording, robot: str, log_ns: Callable[[], int], *,
+                 status_hz: float = STATUS_HZ) -> None:
+        self.rec = rec
+        self.robot = robot
+        self._log_ns = log_ns
+        self._period = 1.0 / status_hz
+        self._rt: Runtime | None = None
+        self._clock: Clock | None = None
+        self._next_status = -math.inf
+        self._status_seq = 0
+        self._event_seq = 0
+        self._detections = 0  # detection points marked in the scene
+        self._intermediates = 0
+        self._last_mark: DetectionRecord | None = None
+        self.failures = 0
+
+    # ---------------------------------------------------------------- wiring
+
+    def plant(self, plant: Plant) -> TappedPlant:
+        """The plant to build the runtime with."""
+        return TappedPlant(plant, self)
+
+    def attach(self, rt: Runtime) -> None:
+        """Tap `rt` (built with `plant(...)`, not yet run): its detector, its wheel
+        targets, its journal; and write the config it runs with."""
+        if rt.running or rt.detector.stats.samples:
+            raise RuntimeError("attach a recording before the runtime runs")
+        self._rt, self._clock = rt, rt.clock
+        rt.detector = _TappedDetector(rt.cfg.detector, self.on_verdict)
+        rt.links.wheels.tap(self.on_wheel_target)
+        rt.add_event_listener(self.on_event)
+        self.rec.config(self.robot, rt.cfg.model_dump(mode="json"))
+
+    def world(self, world: dict[str, Any], robot: dict[str, Any] | None,
+              with_obstacles: bool) -> None:
+        """The scene at the start: the obstacles (on one robot's scene topic only) and
+        this robot's path and waypoints."""
+        ns = self._log_ns()
+        entities = scene.obstacles(world, ns) if with_obstacles else []
+        if robot is not None:
+            entities += scene.path(robot, ns)
+        if entities:
+            self.rec.scene(self.robot, entities, ns)
+
+    def _failed(self, what: str) -> None:
+        self.failures += 1
+        if self.failures == 1:  # once: a full disk would otherwise log 400 lines a second
+            log.exception("%s: recording %s failed (the run goes on; later failures are "
+                          "only counted)", self.robot, what)
+
+    # ---------------------------------------------------------------- taps
+
+    def on_verdict(self, s: MagSample, v: float | None, det: Detection) -> None:
+        try:
+            ns = self._log_ns()
+            self.rec.mag(self.robot, s, ns)
+            self.rec.detection(self.robot, det, v, ns)
+            self._mark_detection(ns)
+        except Exception:
+            self._failed("a verdict")
+
+    def on_pose(self, p: Pose) -> None:
+        try:
+            self.rec.pose(self.robot, p, self._log_ns())
+        except Exception:
+            self._failed("a pose")
+
+    def on_plant_status(self, s: PlantStatus) -> None:
+        try:
+            self.rec.plant_status(self.robot, s, self._log_ns())
+        except Exception:
+            self._failed("a plant status")
+
+    def on_wheels(self, cmd: WheelCommand) -> None:
+        try:
+            self.rec.wheels(self.robot, cmd, self._log_ns())
+        except Exception:
+            self._failed("a wheel command")
+
+    def on_wheel_target(self, w: WheelTarget) -> None:
+        try:
+            assert self._clock is not None
+            self.rec.wheel_target(self.robot, self._clock.now(), w.left, w.right,
+                                  w.max_decel, w.reason, self._log_ns())
+        except Exception:
+            self._failed("a wheel target")
+
+    def on_event(self, wire: dict[str, Any]) -> None:
+        try:
+            ns = self._log_ns()
+            self._event_seq += 1
+            kind = str(wire.get("type", ""))
+            self.rec.event(self.robot, float(wire.get("t_s", 0.0)), self._event_seq, kind,
+                           jsonable(wire), ns)
+            if kind == "transition":
+                self.rec.transition(self.robot, wire, ns)
+                pi = wire.get("intermediate")
+                if pi is not None:
+                    self._intermediates += 1
+                    self.rec.scene(self.robot, [scene.intermediate(
+                        self._intermediates, float(pi[0]), float(pi[1]), ns)], ns)
+        except Exception:
+            self._failed("an event")
+
+    def _mark_detection(self, ns: int) -> None:
+        """A detection point for the journal's newest detection record (the runtime logs
+        it just after the verdict: it is seen here at the next sample)."""
+        assert self._rt is not None
+        records = self._rt.journal.detections
+        last = records[-1] if records else None
+        if last is None or last is self._last_mark:
+            return
+        self._last_mark = last
+        if last.x is not None and last.y is not None:
+            self._detections += 1
+            self.rec.scene(self.robot, [scene.detection_point(self._detections, last.x,
+                                                              last.y, ns)], ns)
+
+    # ---------------------------------------------------------------- low rate
+
+    def sample(self, now: float, *, force: bool = False) -> None:
+        """The runtime's status and its loop statistics, at most `status_hz` (runtime
+        clock `now`, s); `force`: now (the last record of a run)."""
+        if self._rt is None or (now < self._next_status and not force):
+            return
+        self._next_status = now + self._period
+        try:
+            rt = self._rt
+            ns = self._log_ns()
+            self._mark_detection(ns)
+            self._status_seq += 1
+            body = jsonable(rt.status())
+            self.rec.runtime_status(self.robot, now, self._status_seq, body, ns)
+            self.rec.loops(self.robot, now, body.get("tasks", {}), ns)
+        except Exception:
+            self._failed("the status")
+
+    async def sampling(self) -> None:
+        """`sample` at its rate on the runtime's clock, until cancelled (for `run`)."""
+        assert self._clock is not None
+        clock = self._clock
+        try:
+            while True:
+                self.sample(clock.now())
+                await clock.sleep(self._period)
+        finally:
+            self.sample(clock.now(), force=True)
