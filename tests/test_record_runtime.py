@@ -4,12 +4,14 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
-from tests.helpers import ROOT
+from tests.helpers import ROOT, ready
 from virgort.config import VirgoConfig
 from virgort.detector import Detector
 from virgort.harness import load_and_run
@@ -130,3 +132,74 @@ def test_scenario_cli_records(tmp_path) -> None:
     poses = rec.stream("r1", "pose")
     # sim time as log time: the last pose is logged at the end of the run
     assert abs(poses[-1].log_ns / 1e9 - json.loads(res.stdout)["sim_time_s"]) < 0.1
+
+
+def test_batch_records_each_failed_run(tmp_path) -> None:
+    """fast_approach with braking off tumbles in every run (as in test_batch_failures):
+    `--record-failures DIR` writes runN.mcap beside runN.toml for each, each recording
+    showing that run: its obstacles, its config, and the tumble in the plant status."""
+    out = tmp_path / "fails"
+    res = virgort("batch", str(SCEN / "fast_approach.toml"), "--runs", "2", "--seed", "3",
+                  "--jobs", "1", "--json", "--set", "avoidance.stability_speed_mps=0.062",
+                  "--record-failures", str(out))
+    assert res.returncode == 1, res.stderr
+    assert "warning" not in res.stderr
+    rep = json.loads(res.stdout)
+    assert len(rep["failures"]) == 2
+    assert sorted(p.name for p in out.iterdir()) == [
+        "run0.mcap", "run0.toml", "run1.mcap", "run1.toml"]
+    for row in rep["failures"]:
+        rec = load(out / f"run{row['run']}.mcap")
+        assert rec.config("r1")["avoidance"]["stability_speed_mps"] == 0.062
+        world = rec.world()
+        assert [(o["x_m"], o["y_m"]) for o in world["obstacles"]] == [
+            (o["x_m"], o["y_m"]) for o in row["obstacles"]]
+        assert any(m.data["tumbled"] for m in rec.stream("r1", "plant_status"))
+        assert all(n == 0 for n in rec.seq_gaps().values())
+        end = max(m.log_ns for m in rec.stream("r1", "pose")) / 1e9
+        assert abs(end - row["sim_time_s"]) < 0.1
+
+
+def test_batch_record_failures_dir_that_is_a_file_is_one_line(tmp_path) -> None:
+    f = tmp_path / "afile"
+    f.write_text("x")
+    res = virgort("batch", str(PAPER_RIGHT), "--runs", "1", "--record-failures", str(f))
+    assert res.returncode == 2 and "--record-failures" in res.stderr
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_run_records_its_own_view_over_zenoh(procs, tmp_path) -> None:
+    """`virgort run --record` beside `virgort sim` on loopback, a mission for a few
+    seconds, SIGINT: exit 0, and the file holds the runtime-only channels, wall time as
+    log time, and the effective config (the --set flags of the run included)."""
+    out = tmp_path / "run.mcap"
+    t0 = time.time_ns()
+    p = procs(run_args=["--record", str(out)])
+    ready(p)
+    assert p.cmd("goto", "0.3", "0.0").returncode == 0
+    time.sleep(3.0)
+    run = p.procs["run"]
+    run.send_signal(signal.SIGINT)
+    assert run.wait(20) == 0
+    t1 = time.time_ns()
+    rec = load(out)
+    assert rec.metadata[ch.META_RECORDING]["kind"] == "runtime"
+    names = {name for (robot, name) in rec.json if robot == "r1"}
+    runtime_only = {c.name for c in ch.CHANNELS if c.source == "runtime"}
+    assert runtime_only <= names, runtime_only - names
+    assert {"mag", "pose", "wheels", "events", "runtime_status"} <= names
+    assert rec.counts["/virgo/r1/pose"] == len(rec.stream("r1", "pose"))
+    assert len(rec.stream("r1", "mag")) == len(rec.stream("r1", "detection")) > 80
+    assert all(t0 <= m.log_ns <= t1 for m in rec.stream("r1", "mag"))
+    assert rec.stream("r1", "transitions")[0].data["to"] == "tracking"
+    cfg = rec.config("r1")
+    assert cfg["robot_id"] == "r1" and cfg["safety"]["sensor_max_age_s"] == 0.3
+    # the last status was taken as the runtime ended, the wheels stopped
+    last = rec.stream("r1", "runtime_status")[-1].data["body"]
+    assert last["wheels"] == {"left_mps": 0.0, "right_mps": 0.0} and not last["running"]
+
+
+def test_run_record_path_that_cannot_be_written_is_one_line(tmp_path) -> None:
+    res = virgort("run", "--record", str(tmp_path / "no" / "x.mcap"), timeout=30)
+    assert res.returncode == 2 and "--record" in res.stderr
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1

@@ -10,13 +10,23 @@ import contextlib
 import logging
 import sys
 import time
+from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 import zenoh
 
-from virgort.cli.common import EXIT_OK, EXIT_USAGE, refuse_duplicates, robot_cfg
+from virgort.cli.common import (
+    EXIT_OK,
+    EXIT_USAGE,
+    check_output_file,
+    refuse_duplicates,
+    robot_cfg,
+)
 from virgort.config import VirgoConfig, ZenohConfig, with_overrides
 from virgort.daemon import install_stop_signals, serve
+from virgort.errors import UsageError
 from virgort.runtime.clock import MonotonicClock, run_real
+from virgort.runtime.plant import Plant
 from virgort.runtime.runtime import Runtime
 from virgort.sim.scenario import load_scenario
 from virgort.transport.commands import CommandServer
@@ -24,6 +34,9 @@ from virgort.transport.keys import RobotKeys
 from virgort.transport.publisher import RuntimePublisher
 from virgort.transport.session import add_session_args, open_session, zenoh_config_from_args
 from virgort.transport.zenoh_plant import ZenohPlant
+
+if TYPE_CHECKING:
+    from virgort.record.writer import Recording
 
 log = logging.getLogger("virgort.net")
 
@@ -42,6 +55,9 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                    help="robot id (default: config robot_id); repeatable")
     p.add_argument("--scenario", metavar="FILE",
                    help="apply this scenario's config (speeds, [set]) to the runtime")
+    p.add_argument("--record", metavar="FILE.mcap",
+                   help="record the runtime's own view of every robot to this MCAP file "
+                   "(wall time as log time; docs/recording.md)")
     add_session_args(p)
     p.set_defaults(func=cmd_run)
 
@@ -57,14 +73,17 @@ def cmd_run(args: argparse.Namespace) -> int:
                 cfg = with_overrides(cfg, {"robot_id": robot})
         cfgs.append(cfg)
     refuse_duplicates([c.robot_id for c in cfgs])
+    if args.record:
+        check_output_file(args.record, "--record")
     zc = zenoh_config_from_args(cfgs[0].zenoh, args)
-    return run_real(run_main(cfgs, zc))
+    return run_real(run_main(cfgs, zc, args.record))
 
 
 async def serve_robot(session: zenoh.Session, cfg: VirgoConfig, stop: asyncio.Event,
-                      runtimes: list[Runtime]) -> None:
+                      runtimes: list[Runtime], rec: Recording | None = None) -> None:
     """One robot's runtime with its plant link, status publisher and command server,
-    until the runtime's `run()` returns (after `shutdown()`: the wheels are at zero)."""
+    until the runtime's `run()` returns (after `shutdown()`: the wheels are at zero);
+    with `rec`, its own view recorded there too."""
     rid = cfg.robot_id
     loop = asyncio.get_running_loop()
     pub: RuntimePublisher | None = None
@@ -79,10 +98,19 @@ async def serve_robot(session: zenoh.Session, cfg: VirgoConfig, stop: asyncio.Ev
             log.warning("plant %s: GONE (liveliness lost)", rid)
 
     async with contextlib.AsyncExitStack() as stack:  # closed in reverse: server, pub, plant
-        plant = await stack.enter_async_context(
+        plant: Plant = await stack.enter_async_context(
             ZenohPlant(session, rid, on_link_change=on_link))
+        tap = None
+        if rec is not None:
+            from virgort.record.tap import RuntimeTap
+            from virgort.record.writer import wall_ns
+
+            tap = RuntimeTap(rec, rid, wall_ns)
+            plant = tap.plant(plant)
         clock = MonotonicClock()
         runtime = Runtime(cfg, plant, clock)
+        if tap is not None:
+            tap.attach(runtime)
         runtimes.append(runtime)
         if stop.is_set():  # stopped while this robot was being set up
             runtime.shutdown()
@@ -92,8 +120,12 @@ async def serve_robot(session: zenoh.Session, cfg: VirgoConfig, stop: asyncio.Ev
             CommandServer(session, rid, runtime, cfg.commands, loop))
         sys.stderr.write(f"virgort run: robot {rid} up\n")
         sys.stderr.flush()
-        async with pub.publishing(cfg.commands.status_hz):
+        async with pub.publishing(cfg.commands.status_hz), asyncio.TaskGroup() as tg:
+            sampling = None if tap is None else tg.create_task(tap.sampling(),
+                                                               name=f"record:{rid}")
             await runtime.run()
+            if sampling is not None:
+                sampling.cancel()  # (its last status record is written as it ends)
 
 
 def live_runtimes(session: zenoh.Session, robot_id: str, timeout_s: float) -> list[str]:
@@ -124,7 +156,8 @@ def live_runtimes(session: zenoh.Session, robot_id: str, timeout_s: float) -> li
     return sorted(found)
 
 
-async def run_main(cfgs: list[VirgoConfig], zc: ZenohConfig) -> int:
+async def run_main(cfgs: list[VirgoConfig], zc: ZenohConfig, record: str | None = None
+                   ) -> int:
     loop = asyncio.get_running_loop()
     with open_session(zc) as session:
         # One runtime per robot: refuse to start beside a live one. (Two starting at
@@ -149,6 +182,29 @@ async def run_main(cfgs: list[VirgoConfig], zc: ZenohConfig) -> int:
         # Graceful: a stop shuts every runtime down, and each brakes to a standstill
         # before its part ends. A part that fails cancels the others; a cancelled
         # runtime still brakes before its `run()` ends.
-        await serve({f"robot:{cfg.robot_id}": serve_robot(session, cfg, stop, runtimes)
-                     for cfg in cfgs}, name="run", stop=stop, on_stop=shutdown, graceful=True)
+        with contextlib.ExitStack() as files:
+            rec = None if record is None else files.enter_context(
+                _recording(record, cfgs[0].robot_id))
+            await serve({f"robot:{cfg.robot_id}": serve_robot(session, cfg, stop, runtimes,
+                                                               rec)
+                         for cfg in cfgs}, name="run", stop=stop, on_stop=shutdown,
+                        graceful=True)
         return EXIT_OK
+
+
+@contextlib.contextmanager
+def _recording(path: str, robot: str) -> Iterator[Recording]:
+    """The `--record` file, with the process's log lines on `robot`'s log channel."""
+    from virgort.record.tap import LogTap
+    from virgort.record.writer import Recording, wall_ns
+
+    try:
+        rec = Recording(path, kind="runtime")
+    except UsageError as exc:
+        raise UsageError(f"--record {path}: {exc}", field="record") from exc
+    logs = LogTap(rec, robot, wall_ns).install()
+    try:
+        yield rec
+    finally:
+        logs.remove()
+        rec.close()

@@ -17,6 +17,7 @@ from virgort.cli.common import (
     EXIT_FAIL,
     EXIT_OK,
     EXIT_USAGE,
+    check_output_dir,
     check_output_file,
     print_json,
     progress,
@@ -70,6 +71,9 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     b.add_argument("--failures", metavar="DIR",
                    help="write each failed variant here as a scenario file, runN.toml, that "
                    "`virgort scenario` runs again to the same result")
+    b.add_argument("--record-failures", metavar="DIR",
+                   help="write each failed run here as a recording of the runtime's own "
+                   "view, runN.mcap (run again, recorded), beside its runN.toml")
     b.set_defaults(func=_batch)
 
     d = sub.add_parser(
@@ -128,11 +132,14 @@ def _print_table(results: list[ScenarioResult]) -> None:
 # ---------------------------------------------------------------------------- batch
 
 
-def _batch_one(job: tuple[dict[str, Any], dict[str, Any], int]) -> dict[str, Any]:
-    scen_data, cfg_data, i = job
+Job = tuple[dict[str, Any], dict[str, Any], int, str | None]  # scenario, config, run, record
+
+
+def _batch_one(job: Job) -> dict[str, Any]:
+    scen_data, cfg_data, i, record = job
     scen = Scenario.model_validate(scen_data)
     cfg = VirgoConfig.model_validate(cfg_data)
-    result = run_scenario(scen, cfg, name=f"run{i}")
+    result = run_scenario(scen, cfg, name=f"run{i}", record=record)
     s = result.summary()
     return {
         "run": i, "success": result.success, "reached_target": s["reached_target"],
@@ -146,18 +153,50 @@ def _batch_one(job: tuple[dict[str, Any], dict[str, Any], int]) -> dict[str, Any
     }
 
 
+def _run_all(jobs: list[Job], workers: int, say: bool = True) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = []
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for row in pool.map(_batch_one, jobs, chunksize=4):
+                rows.append(row)
+                if say and len(rows) % 20 == 0:
+                    progress(f"  {len(rows)}/{len(jobs)} runs")
+    else:
+        for job in jobs:
+            rows.append(_batch_one(job))
+            if say and len(rows) % 20 == 0:
+                progress(f"  {len(rows)}/{len(jobs)} runs")
+    return rows
+
+
+def _record_failures(out: Path, jobs: list[Job], failures: list[dict[str, Any]],
+                     workers: int) -> None:
+    """Each failed run once more, recorded to out/runN.mcap (a run is deterministic: the
+    same variant fails the same way; said on stderr if it did not)."""
+    again = [(*jobs[r["run"]][:3], str(out / f"run{r['run']}.mcap")) for r in failures]
+    rows = _run_all(again, min(workers, len(again)), say=False)
+    keys = ("success", "contacts", "tumbled", "sim_time_s")
+    for old, new in zip(failures, rows, strict=True):
+        if any(old[k] != new[k] for k in keys):
+            sys.stderr.write(f"virgort batch: warning: run {old['run']} recorded again did "
+                             f"not repeat its failure ({ {k: new[k] for k in keys} })\n")
+
+
 def _batch(args: argparse.Namespace) -> int:
     out = Path(args.failures) if args.failures else None
     if out is not None and out.exists() and not out.is_dir():
         sys.stderr.write(f"virgort: error: --failures: {out} is not a directory\n")
         return EXIT_USAGE
+    rec_out = Path(args.record_failures) if args.record_failures else None
+    if rec_out is not None:
+        check_output_dir(args.record_failures, "--record-failures")
     try:
         base = load_scenario(args.file)
         base, rest = split_overrides(base, args.overrides)
         file_cfg = load_config(args.config)
         cfg = scenario_config(base, base=file_cfg, overrides=rest, source=args.file)
         rng = np.random.default_rng(args.seed)
-        jobs = []
+        jobs: list[Job] = []
         variants: list[tuple[Scenario, VirgoConfig]] = []
         for i in range(args.runs):
             variant = randomize(base, rng, sector_deg=cfg.detector.frontal_sector_deg,
@@ -166,23 +205,13 @@ def _batch(args: argparse.Namespace) -> int:
             vcfg = scenario_config(variant, base=file_cfg, overrides=rest,
                                    source=f"{args.file} (run {i})")
             variants.append((variant, vcfg))
-            jobs.append((variant.model_dump(mode="json"), vcfg.model_dump(mode="json"), i))
+            jobs.append((variant.model_dump(mode="json"), vcfg.model_dump(mode="json"), i,
+                         None))
     except ConfigError as exc:
         sys.stderr.write(f"virgort: error: {exc}\n")
         return EXIT_USAGE
     workers = args.jobs or min(len(jobs), os.cpu_count() or 1)
-    rows: list[dict[str, Any]] = []
-    if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for row in pool.map(_batch_one, jobs, chunksize=4):
-                rows.append(row)
-                if len(rows) % 20 == 0:
-                    progress(f"  {len(rows)}/{len(jobs)} runs")
-    else:
-        for job in jobs:
-            rows.append(_batch_one(job))
-            if len(rows) % 20 == 0:
-                progress(f"  {len(rows)}/{len(jobs)} runs")
+    rows = _run_all(jobs, workers)
     n = len(rows)
     report = {
         "scenario": base.name or Path(args.file).stem,
@@ -199,7 +228,29 @@ def _batch(args: argparse.Namespace) -> int:
         "wall_time_s": round(sum(r["wall_time_s"] for r in rows), 2),
         "failures": [r for r in rows if not r["success"]],
     }
-    if out is not None and report["failures"]:
+    folders = {d: f for d, f in ((rec_out, "--record-failures"), (out, "--failures"))
+               if d is not None}  # (the scenario files beside the recordings too)
+    for folder, flag in folders.items():
+        if _write_failures(folder, flag, report, variants, args):
+            return EXIT_USAGE
+    if rec_out is not None and report["failures"]:
+        _record_failures(rec_out, jobs, report["failures"], workers)
+    if args.json:
+        print_json(report)
+    else:
+        print(f"{report['scenario']}: {n} runs, success {report['success_rate']:.1%}, "
+              f"contact {report['contact_rate']:.1%}, tumble {report['tumble_rate']:.1%}, "
+              f"detected {report['detected_rate']:.1%}, min clearance "
+              f"{report['min_clearance_cm']} cm")
+    return EXIT_OK if report["success_rate"] == 1.0 else EXIT_FAIL
+
+
+def _write_failures(out: Path, flag: str, report: dict[str, Any],
+                    variants: list[tuple[Scenario, VirgoConfig]], args: argparse.Namespace
+                    ) -> bool:
+    """Each failed variant as out/runN.toml (`virgort scenario` runs it again); True
+    (after one line naming `flag`) if the folder cannot be written."""
+    if report["failures"]:
         try:
             out.mkdir(parents=True, exist_ok=True)
             for r in report["failures"]:
@@ -215,17 +266,10 @@ def _batch(args: argparse.Namespace) -> int:
                 ])
                 path.write_text(text, encoding="utf-8")
         except OSError as exc:
-            sys.stderr.write(f"virgort: error: --failures: cannot write to {out}: "
+            sys.stderr.write(f"virgort: error: {flag}: cannot write to {out}: "
                              f"{exc.strerror or exc}\n")
-            return EXIT_USAGE
-    if args.json:
-        print_json(report)
-    else:
-        print(f"{report['scenario']}: {n} runs, success {report['success_rate']:.1%}, "
-              f"contact {report['contact_rate']:.1%}, tumble {report['tumble_rate']:.1%}, "
-              f"detected {report['detected_rate']:.1%}, min clearance "
-              f"{report['min_clearance_cm']} cm")
-    return EXIT_OK if report["success_rate"] == 1.0 else EXIT_FAIL
+            return True
+    return False
 
 
 # ---------------------------------------------------------------------------- demo
