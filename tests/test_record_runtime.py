@@ -21,6 +21,7 @@ from virgort.record.reader import load
 
 SCEN = ROOT / "config" / "scenarios"
 PAPER_RIGHT = SCEN / "paper_right.toml"
+THRESHOLD = ["detector.threshold_ut=24.0"]  # the default is 25 µT
 RUNTIME_VIEW = {c.name for c in ch.CHANNELS}  # a scenario's runtime writes every channel
 
 
@@ -35,10 +36,11 @@ def _timing_free(summary: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def paper_right(tmp_path_factory):
-    """paper_right run twice in-process, once recorded: (plain, recorded, loaded file)."""
+    """paper_right run twice in-process, once recorded: (plain, recorded, loaded file);
+    with a threshold of its own, so that the effective config is not the defaults."""
     path = tmp_path_factory.mktemp("rec") / "paper_right.mcap"
-    plain = load_and_run(PAPER_RIGHT)
-    recorded = load_and_run(PAPER_RIGHT, record=path)
+    plain = load_and_run(PAPER_RIGHT, overrides=THRESHOLD)
+    recorded = load_and_run(PAPER_RIGHT, overrides=THRESHOLD, record=path)
     return plain, recorded, load(path)
 
 
@@ -105,6 +107,7 @@ def test_config_and_world_metadata(paper_right) -> None:
     cfg = rec.config("r1")
     assert cfg is not None
     assert cfg["detector"] == recorded.config.model_dump(mode="json")["detector"]
+    assert cfg["detector"]["threshold_ut"] == 24.0
     assert cfg == recorded.config.model_dump(mode="json")
     world = rec.world()
     assert world is not None
@@ -203,3 +206,26 @@ def test_run_record_path_that_cannot_be_written_is_one_line(tmp_path) -> None:
     res = virgort("run", "--record", str(tmp_path / "no" / "x.mcap"), timeout=30)
     assert res.returncode == 2 and "--record" in res.stderr
     assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_a_failing_write_never_stops_the_control(paper_right, tmp_path, monkeypatch,
+                                                 caplog) -> None:
+    """Every write of a magnetometer sample raises (as a full disk might): the run is
+    the same as without recording, the failure is logged once (not 2900 times), and
+    the rest of the file is written and readable."""
+    from virgort.record.writer import Recording
+
+    def broken(*_args: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Recording, "mag", broken)
+    plain, _, _ = paper_right
+    path = tmp_path / "broken.mcap"
+    with caplog.at_level("ERROR", logger="virgort.record"):
+        result = load_and_run(PAPER_RIGHT, overrides=THRESHOLD, record=path)
+    assert _timing_free(result.summary()) == _timing_free(plain.summary())
+    failed = [r for r in caplog.records if "recording a verdict failed" in r.getMessage()]
+    assert len(failed) == 1
+    rec = load(path)
+    assert not rec.stream("r1", "mag") and len(rec.stream("r1", "pose")) > 1000
+    assert rec.stream("r1", "transitions")

@@ -24,7 +24,7 @@ from virgort.cli.common import (
     ranged,
 )
 from virgort.config import VirgoConfig, load_config
-from virgort.errors import ConfigError
+from virgort.errors import ConfigError, UsageError
 from virgort.harness import (
     ScenarioResult,
     load_and_run,
@@ -102,6 +102,11 @@ def _scenario(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         sys.stderr.write(f"virgort: error: {exc}\n")
         return EXIT_USAGE
+    except UsageError as exc:  # the recording could not be written after all (/dev/full)
+        if exc.field != "record":
+            raise
+        sys.stderr.write(f"virgort: error: --record: {exc}\n")
+        return EXIT_USAGE
     if args.plot:
         from virgort.cli.plots import plot_scenario
 
@@ -174,7 +179,10 @@ def _record_failures(out: Path, jobs: list[Job], failures: list[dict[str, Any]],
     """Each failed run once more, recorded to out/runN.mcap (a run is deterministic: the
     same variant fails the same way; said on stderr if it did not)."""
     again = [(*jobs[r["run"]][:3], str(out / f"run{r['run']}.mcap")) for r in failures]
-    rows = _run_all(again, min(workers, len(again)), say=False)
+    try:
+        rows = _run_all(again, min(workers, len(again)), say=False)
+    except Exception as exc:  # (a worker's error arrives as itself or as a pickling one)
+        raise UsageError(f"--record-failures {out}: {exc}", field="record-failures") from exc
     keys = ("success", "contacts", "tumbled", "sim_time_s")
     for old, new in zip(failures, rows, strict=True):
         if any(old[k] != new[k] for k in keys):

@@ -11,6 +11,7 @@ callbacks): the SDK's channels are thread-safe, and making a channel takes a loc
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import threading
@@ -69,7 +70,12 @@ class Recording:
         self._seq: dict[tuple[str, str], int] = {}
         self._server: Any = None
         self.counts: dict[str, int] = {}
-        self._mcap.write_metadata(ch.META_RECORDING, {"kind": kind, "writer": "virgort"})
+        try:  # the first write: a file that opens but takes nothing (/dev/full) fails here
+            self._mcap.write_metadata(ch.META_RECORDING, {"kind": kind, "writer": "virgort"})
+        except Exception as exc:
+            with contextlib.suppress(Exception):
+                self._mcap.close()
+            raise UsageError(f"cannot write {self.path}: {exc}", field="record") from exc
 
     # ---------------------------------------------------------------- plumbing
 
