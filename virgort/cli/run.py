@@ -207,4 +207,7 @@ def _recording(path: str, robot: str) -> Iterator[Recording]:
         yield rec
     finally:
         logs.remove()
-        rec.close()
+        try:
+            rec.close()
+        except Exception as exc:  # the wheels are at zero already: say it, exit as we would
+            log.warning("--record %s: the file could not be finished: %s", path, exc)

@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -17,6 +18,8 @@ if TYPE_CHECKING:
     from virgort.runtime.clock import Clock
     from virgort.runtime.runtime import Runtime
     from virgort.sim.scenario import Scenario
+
+log = logging.getLogger("virgort.record")
 
 
 def scenario_world(scen: Scenario, cfg: VirgoConfig) -> dict[str, Any]:
@@ -75,4 +78,7 @@ class ScenarioRecorder:
         if self._log is not None:
             self._log.remove()
             self._log = None
-        self.rec.close()
+        try:
+            self.rec.close()
+        except Exception as exc:  # the run's result stands; the file is what is lost
+            log.warning("recording %s could not be finished: %s", self.rec.path, exc)
