@@ -191,7 +191,9 @@ def test_run_records_its_own_view_over_zenoh(procs, tmp_path) -> None:
     runtime_only = {c.name for c in ch.CHANNELS if c.source == "runtime"}
     assert runtime_only <= names, runtime_only - names
     assert {"mag", "pose", "wheels", "events", "runtime_status"} <= names
-    assert rec.counts["/virgo/r1/pose"] == len(rec.stream("r1", "pose"))
+    # the pose for the 3D panel (PoseInFrame, and the transform) at 25 Hz at most
+    frames, poses = rec.counts["/virgo/r1/pose"], len(rec.stream("r1", "pose"))
+    assert rec.counts["/virgo/r1/tf"] == frames and 0.15 * poses < frames < 0.5 * poses
     assert len(rec.stream("r1", "mag")) == len(rec.stream("r1", "detection")) > 80
     assert all(t0 <= m.log_ns <= t1 for m in rec.stream("r1", "mag"))
     assert rec.stream("r1", "transitions")[0].data["to"] == "tracking"

@@ -35,6 +35,9 @@ if TYPE_CHECKING:
 log = logging.getLogger("virgort.record")
 
 STATUS_HZ = 2.0  # runtime status and loop statistics, per second of the runtime's clock
+# The pose as PoseInFrame and FrameTransform (for the 3D panel) at most this often, by
+# the pose's own clock; the JSON pose keeps every sample. (They were half the cost.)
+FRAME_PERIOD_S = 0.04
 
 
 def jsonable(obj: Any) -> Any:
@@ -132,6 +135,7 @@ class RuntimeTap:
         self._rt: Runtime | None = None
         self._clock: Clock | None = None
         self._next_status = -math.inf
+        self._next_frame = -math.inf
         self._status_seq = 0
         self._event_seq = 0
         self._detections = 0  # detection points marked in the scene
@@ -186,7 +190,10 @@ class RuntimeTap:
 
     def on_pose(self, p: Pose) -> None:
         try:
-            self.rec.pose(self.robot, p, self._log_ns())
+            frames = p.t >= self._next_frame or p.t < self._next_frame - 1.0  # (a restart)
+            if frames:
+                self._next_frame = p.t + FRAME_PERIOD_S
+            self.rec.pose(self.robot, p, self._log_ns(), frames=frames)
         except Exception:
             self._failed("a pose")
 

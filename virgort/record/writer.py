@@ -142,9 +142,13 @@ class Recording:
             "bx_ut": s.bx * T_TO_UT, "by_ut": s.by * T_TO_UT, "bz_ut": s.bz * T_TO_UT,
             "yaw": s.yaw, "yaw_rate": s.yaw_rate}, log_ns)
 
-    def pose(self, robot: str, p: Pose, log_ns: int) -> None:
+    def pose(self, robot: str, p: Pose, log_ns: int, *, frames: bool = True) -> None:
+        """The pose (JSON), and with `frames` also as PoseInFrame and FrameTransform (a
+        caller may thin those out: the 3D panel needs no 100 Hz, and they cost most)."""
         self._json(robot, ch.POSE, {"t": p.t, "seq": p.seq, "x": p.x, "y": p.y,
                                     "yaw": p.yaw, "v": p.v, "omega": p.omega}, log_ns)
+        if not frames:
+            return
         ts = _ts(log_ns)
         q = _quat_z(p.yaw)
         self._channel(robot, ch.POSE_IN_FRAME).log(fm.PoseInFrame(
