@@ -231,3 +231,18 @@ def test_a_failing_write_never_stops_the_control(paper_right, tmp_path, monkeypa
     rec = load(path)
     assert not rec.stream("r1", "mag") and len(rec.stream("r1", "pose")) > 1000
     assert rec.stream("r1", "transitions")
+
+
+def test_multi_robot_scenario_records_every_robot(tmp_path) -> None:
+    """multi_robot: each robot's runtime on its own topics with its own config, no
+    gaps; the obstacles once, on the first robot's scene."""
+    path = tmp_path / "multi.mcap"
+    result = load_and_run(SCEN / "multi_robot.toml", record=path)
+    rec = load(path)
+    ids = [r.robot for r in result.robots]
+    assert len(ids) > 1 and rec.robots == sorted(ids)
+    for rid in ids:
+        assert rec.config(rid) is not None  # (the runtime's own: robot_id is the default)
+        assert rec.stream(rid, "detection") and rec.stream(rid, "wheel_target")
+    assert all(n == 0 for n in rec.seq_gaps().values())
+    assert [r["id"] for r in rec.world()["robots"]] == ids
