@@ -117,10 +117,11 @@ def test_config_and_world_metadata(paper_right) -> None:
 
 def test_record_path_that_cannot_be_written_is_one_line(tmp_path) -> None:
     """A missing folder, a folder as the file: exit 2, one line naming --record."""
-    for bad in (tmp_path / "missing" / "x.mcap", tmp_path):
+    for bad, why in ((tmp_path / "missing" / "x.mcap", "no such directory"),
+                     (tmp_path, "is a directory")):
         res = virgort("scenario", str(PAPER_RIGHT), "--quiet", "--record", str(bad))
         assert res.returncode == 2, res.stderr
-        assert "--record" in res.stderr and "Traceback" not in res.stderr
+        assert f"--record {bad}: {why}" in res.stderr and "Traceback" not in res.stderr
         assert len(res.stderr.strip().splitlines()) == 1
 
 
@@ -167,7 +168,7 @@ def test_batch_record_failures_dir_that_is_a_file_is_one_line(tmp_path) -> None:
     f = tmp_path / "afile"
     f.write_text("x")
     res = virgort("batch", str(PAPER_RIGHT), "--runs", "1", "--record-failures", str(f))
-    assert res.returncode == 2 and "--record-failures" in res.stderr
+    assert res.returncode == 2 and f"--record-failures {f}: cannot create" in res.stderr
     assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
 
 
@@ -205,8 +206,9 @@ def test_run_records_its_own_view_over_zenoh(procs, tmp_path) -> None:
 
 
 def test_run_record_path_that_cannot_be_written_is_one_line(tmp_path) -> None:
-    res = virgort("run", "--record", str(tmp_path / "no" / "x.mcap"), timeout=30)
-    assert res.returncode == 2 and "--record" in res.stderr
+    bad = tmp_path / "no" / "x.mcap"
+    res = virgort("run", "--record", str(bad), timeout=30)
+    assert res.returncode == 2 and f"--record {bad}: no such directory" in res.stderr
     assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
 
 
