@@ -11,6 +11,7 @@ callbacks): the SDK's channels are thread-safe, and making a channel takes a loc
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import threading
@@ -69,7 +70,12 @@ class Recording:
         self._seq: dict[tuple[str, str], int] = {}
         self._server: Any = None
         self.counts: dict[str, int] = {}
-        self._mcap.write_metadata(ch.META_RECORDING, {"kind": kind, "writer": "virgort"})
+        try:  # the first write: a file that opens but takes nothing (/dev/full) fails here
+            self._mcap.write_metadata(ch.META_RECORDING, {"kind": kind, "writer": "virgort"})
+        except Exception as exc:
+            with contextlib.suppress(Exception):
+                self._mcap.close()
+            raise UsageError(f"cannot write {self.path}: {exc}", field="record") from exc
 
     # ---------------------------------------------------------------- plumbing
 
@@ -136,9 +142,13 @@ class Recording:
             "bx_ut": s.bx * T_TO_UT, "by_ut": s.by * T_TO_UT, "bz_ut": s.bz * T_TO_UT,
             "yaw": s.yaw, "yaw_rate": s.yaw_rate}, log_ns)
 
-    def pose(self, robot: str, p: Pose, log_ns: int) -> None:
+    def pose(self, robot: str, p: Pose, log_ns: int, *, frames: bool = True) -> None:
+        """The pose (JSON), and with `frames` also as PoseInFrame and FrameTransform (a
+        caller may thin those out: the 3D panel needs no 100 Hz, and they cost most)."""
         self._json(robot, ch.POSE, {"t": p.t, "seq": p.seq, "x": p.x, "y": p.y,
                                     "yaw": p.yaw, "v": p.v, "omega": p.omega}, log_ns)
+        if not frames:
+            return
         ts = _ts(log_ns)
         q = _quat_z(p.yaw)
         self._channel(robot, ch.POSE_IN_FRAME).log(fm.PoseInFrame(
