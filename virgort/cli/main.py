@@ -24,6 +24,7 @@ SUBCOMMAND_MODULES = [
     "virgort.cli.cmd",
     "virgort.cli.router",
     "virgort.cli.bridge",
+    "virgort.cli.replay",
 ]
 
 

@@ -61,6 +61,11 @@ class Loaded:
         meta = self.metadata.get(ch.META_WORLD)
         return None if meta is None else dict(json.loads(meta["world"]))
 
+    def zero_ns(self) -> int:
+        """The log time of the recording's first JSON message (0 if it has none): the
+        origin of the times `replay` and `plot` show."""
+        return min((msgs[0].log_ns for msgs in self.json.values() if msgs), default=0)
+
     def seq_gaps(self) -> dict[tuple[str, str], int]:
         """Samples missing by sequence number on every stream that numbers them: for each
         (robot, channel), the sum of the gaps between consecutive seq values (a restart
