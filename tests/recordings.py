@@ -11,6 +11,7 @@ with the transition in its wire form): no detection channel, no config, no world
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 from virgort.detector.detector import Detector
@@ -21,10 +22,14 @@ from virgort.sim.scenario import load_scenario
 
 
 def approach_recording(path: Path, *, runtime_view: bool = True, robot: str = "r1",
-                       seconds: float = 20.0, after_stop_s: float = 2.0) -> dict:
-    """Write the recording; return what happened (flag time, α, pose at the flag)."""
+                       seconds: float = 20.0, after_stop_s: float = 2.0,
+                       tamper_seq: int | None = None, overrides: tuple[str, ...] = ()
+                       ) -> dict:
+    """Write the recording; return what happened (flag time, α, pose at the flag).
+    `tamper_seq`: the recorded verdict of that sample gets an α one ulp off;
+    `overrides`: `--set` texts for the config the detector runs with (and is recorded)."""
     scen = load_scenario(shipped_scenario("paper_right"))
-    cfg = scenario_config(scen, overrides=[f"robot_id={robot}"])
+    cfg = scenario_config(scen, overrides=[f"robot_id={robot}", *overrides])
     world = scen.build_world(cfg)
     det = Detector(cfg.detector)
     state: dict = {"pose": None, "flag_t": None, "seq": 0}
@@ -50,6 +55,8 @@ def approach_recording(path: Path, *, runtime_view: bool = True, robot: str = "r
         d = det.update(s, v)
         rec.mag(robot, s, sim_ns(s.t))
         if runtime_view:
+            if s.seq == tamper_seq:
+                d = replace(d, alpha=math.nextafter(d.alpha, math.inf))
             rec.detection(robot, d, v, sim_ns(s.t))
         if d.flagged and state["flag_t"] is None and p is not None:
             state.update(flag_t=s.t, alpha=d.alpha, x=p.x, y=p.y)
