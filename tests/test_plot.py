@@ -1,0 +1,101 @@
+"""`virgort plot`: the paper's figures from a recording, whatever channels it holds. The
+figures' data (`figures.view.RunView`) is checked against what the recorded run did;
+the files are checked to be PNGs. A wire-style recording (no detection channel, no
+world, no config) still gives the path with its detection point and P_I, and names what
+it lacks."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from tests.helpers import ROOT
+from tests.recordings import approach_recording
+from virgort.figures import view
+from virgort.record.reader import load
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def virgort(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "virgort", *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def recs(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    d = tmp_path_factory.mktemp("plot")
+    own, wire = d / "runtime.mcap", d / "wire.mcap"
+    return {"own": own, "wire": wire, "state": approach_recording(own),
+            "wire_state": approach_recording(wire, runtime_view=False)}
+
+
+def _check_points(rv: view.RobotView, state: dict) -> None:
+    [(x, y)] = rv.detections
+    assert (x, y) == pytest.approx((state["x"], state["y"]), abs=0.002)
+    assert rv.intermediates == [pytest.approx(state["pi"])]
+
+
+def test_runtime_recording_gives_every_figure(recs, tmp_path) -> None:
+    """path, field and wheels figures; the path's obstacle, target, detection point
+    and intermediate waypoint are the recorded run's."""
+    res = virgort("plot", str(recs["own"]), "-o", str(tmp_path))
+    assert res.returncode == 0, res.stderr
+    for name in ("path", "field", "wheels"):
+        assert (tmp_path / f"{name}.png").read_bytes()[:8] == PNG
+    run = view.from_recording(load(recs["own"]), ["r1"])
+    assert run.missing == []
+    assert [o["kind"] for o in run.obstacles] == ["box"]
+    [rv] = run.robots
+    assert rv.waypoints == [(0.8, 0.0)]
+    _check_points(rv, recs["state"])
+    assert rv.signal is not None and rv.signal.label == "recorded"
+    assert sum(rv.signal.flagged) > 0
+    assert [m for _, m in rv.modes] == ["stopping", "turning"]
+
+
+def test_wire_recording_draws_the_path_and_names_what_is_missing(recs, tmp_path) -> None:
+    """No world, config or detection channel: still exit 0 and the path figure with the
+    detection point (the pose at the transition) and P_I (the transition event's);
+    the field is the detector replayed, said approximate; the gaps on stderr."""
+    res = virgort("plot", str(recs["wire"]), "-o", str(tmp_path))
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "path.png").read_bytes()[:8] == PNG
+    assert "no world record" in res.stderr and "approximate" in res.stderr
+    assert "Traceback" not in res.stderr
+    run = view.from_recording(load(recs["wire"]), ["r1"])
+    [rv] = run.robots
+    _check_points(rv, recs["wire_state"])
+    assert rv.signal is not None and "replayed" in rv.signal.label
+
+
+def test_detection_points_from_the_flag_when_no_transitions(recs, tmp_path) -> None:
+    """A recording with neither transitions nor events: the detection point is the pose
+    where the (recorded or replayed) flag rose."""
+    from virgort.record.reader import Loaded
+
+    full = load(recs["own"])
+    bare = Loaded(full.path, {k: v for k, v in full.json.items()
+                              if k[1] not in ("transitions", "events")},
+                  metadata=full.metadata)
+    [rv] = view.from_recording(bare, ["r1"]).robots
+    [(x, y)] = rv.detections
+    assert (x, y) == pytest.approx((recs["state"]["x"], recs["state"]["y"]), abs=0.002)
+    assert rv.intermediates == []
+
+
+@pytest.mark.parametrize(("args", "names"), [
+    (["{missing}", "-o", "{tmp}"], "no such recording"),
+    (["{own}", "-o", "/proc/virgort-x"], "-o"),
+    (["{own}", "-o", "{tmp}", "--robot", "r9"], "--robot r9"),
+])
+def test_bad_input_is_one_line_exit_2(recs, tmp_path, args, names) -> None:
+    files = {"missing": str(tmp_path / "none.mcap"), "own": str(recs["own"]),
+             "tmp": str(tmp_path / "out")}
+    res = virgort("plot", *[a.format(**files) for a in args])
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and names in lines[0] and "Traceback" not in res.stderr
+    assert res.stdout == ""
