@@ -99,3 +99,45 @@ def test_bad_input_is_one_line_exit_2(recs, tmp_path, args, names) -> None:
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and names in lines[0] and "Traceback" not in res.stderr
     assert res.stdout == ""
+
+
+# ---------------------------------------------------------------- over the serial bridge
+
+
+@pytest.mark.hil
+@pytest.mark.zenoh
+@pytest.mark.slow
+def test_plot_of_a_run_over_the_serial_bridge(tmp_path) -> None:
+    """mock firmware ↔ pty ↔ bridge ↔ Zenoh ↔ `run --record`: the recording (wall time,
+    no world record) gives the path figure with the detection point and the
+    intermediate waypoint, and its replay reproduces every verdict the runtime made."""
+    from tests.helpers import closing_all
+    from tests.test_hil_chain import Chain, _paper_variant
+
+    scen = _paper_variant(tmp_path)
+    out = tmp_path / "hil.mcap"
+    with closing_all(Chain) as make:
+        c = make("hilplot", ["--scenario", str(scen)],
+                 ["--scenario", str(scen), "--record", str(out)])
+        c.ready()
+        assert c.cmd("goto", "0.8", "0.0").returncode == 0
+        idle = c.cmd("wait-idle", "--timeout", "60", "--json", timeout=70)
+        assert idle.returncode == 0, idle.stdout + idle.stderr
+        c.stop_firmware()
+    res = virgort("plot", str(out), "-o", str(tmp_path / "fig"), "--scenario", str(scen))
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "fig" / "path.png").read_bytes()[:8] == PNG
+    run = view.from_recording(load(out), ["hilplot"], scenario=str(scen))
+    [rv] = run.robots
+    assert len(rv.detections) >= 1 and len(rv.intermediates) >= 1
+    assert rv.waypoints[-1] == pytest.approx((0.8, 0.0))
+    assert [o["kind"] for o in run.obstacles] == ["box"]
+    # the detection point lies before the cube, on the straight run
+    x, y = rv.detections[0]
+    assert 0.2 < x < 0.4 and abs(y) < 0.02
+    rep = virgort("replay", str(out), "--json")
+    import json
+
+    r = json.loads(rep.stdout)
+    assert r["verdicts"]["exact"] is True and r["verdicts"]["compared"] > 100
+    assert r["encounters"] and all(row["status"] == "same" for row in r["encounters"])

@@ -174,3 +174,33 @@ def _e(first: int, last: int, alpha: float = 0.0) -> Encounter:
 ])
 def test_pairing_table(rec, rep, statuses) -> None:
     assert [r.status for r in pair(rec, rep)] == statuses
+
+
+# ---------------------------------------------------------------- a scenario recording
+
+
+@pytest.fixture(scope="module")
+def paper(tmp_path_factory: pytest.TempPathFactory):
+    out = tmp_path_factory.mktemp("paper") / "paper_right.mcap"
+    res = virgort("scenario", str(ROOT / "config/scenarios/paper_right.toml"), "--quiet",
+                  "--record", str(out))
+    assert res.returncode == 0, res.stderr
+    return out
+
+
+def test_paper_right_recording_replays_exactly(paper) -> None:
+    """`virgort scenario paper_right --record`: with its own parameters every recorded
+    verdict comes back (flag, α, |ΔB|, distance as written), the encounter is `same`."""
+    r = _json(virgort("replay", str(paper), "--json"))
+    assert r["config"] == "recording" and r["speed_source"] == "detection"
+    assert r["verdicts"]["exact"] is True and r["verdicts"]["compared"] == r["samples"] > 2000
+    assert [row["status"] for row in r["encounters"]] == ["same"]
+    rec = r["encounters"][0]["recorded"]
+    assert rec["alpha_deg"] < 0  # the cube is at the right front
+
+
+def test_paper_right_threshold_above_the_peak_is_missed(paper) -> None:
+    peak_ut = max(m.data["magnitude_ut"] for m in load(paper).stream("r1", "detection"))
+    r = _json(virgort("replay", str(paper), "--json",
+                      "--set", f"detector.threshold_ut={math.ceil(peak_ut) + 1}"))
+    assert [row["status"] for row in r["encounters"]] == ["missed"]

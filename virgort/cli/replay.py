@@ -37,6 +37,8 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     p.add_argument("file", metavar="FILE", help="MCAP recording")
     p.add_argument("-o", "--out", metavar="DIR", required=True, help="folder for the figures")
     p.add_argument("--robot", metavar="ID", help="only this robot (default: every robot)")
+    p.add_argument("--scenario", metavar="FILE", help="obstacles and waypoints from this "
+                   "scenario file, for a recording without a world record (run --record)")
     p.set_defaults(func=_plot)
 
 
@@ -135,7 +137,9 @@ def _plot(args: argparse.Namespace) -> int:
     robots = [robot_of(rec, args.robot)] if args.robot else rec.robots
     if not robots:
         raise UsageError(f"{rec.path}: no robot's channels in the recording", field="FILE")
-    run = view.from_recording(rec, robots)
+    if args.scenario:
+        view.scenario_world(args.scenario)  # a bad file: one line, before any figure
+    run = view.from_recording(rec, robots, args.scenario)
     for note in run.missing:
         sys.stderr.write(f"note: {note}\n")
     for path in draw.all_figures(run, out):

@@ -138,8 +138,11 @@ def field_figure(run: RunView, path: str | Path, robot: RobotView | None = None)
             continue
         a1.plot(s.t, [m * 1e6 for m in s.magnitude], lw=1, color=color,
                 label=f"|ΔB| {s.label}")
-        a2.plot(s.t, [math.degrees(a) for a in s.alpha], lw=1, color=color,
-                label=f"α {s.label}")
+        # Below the threshold α is the bearing of noise: drawn faint, bold while flagged.
+        deg = [math.degrees(a) for a in s.alpha]
+        a2.plot(s.t, deg, lw=0.6, color=color, alpha=0.35)
+        a2.plot(s.t, [d if f else math.nan for d, f in zip(deg, s.flagged, strict=True)],
+                lw=2, color=color, label=f"α {s.label} (flagged)")
         for ax in (a1, a2):
             _flag_spans(ax, s, flag_c, f"flag {s.label}")
     if run.threshold is not None:

@@ -104,10 +104,24 @@ def _rises(s: Series) -> list[int]:
 
 
 def _world_robot(world: dict[str, Any] | None, robot: str) -> dict[str, Any]:
-    for r in (world or {}).get("robots") or []:
-        if isinstance(r, dict) and str(r.get("id", r.get("robot"))) == robot:
+    """`robot`'s entry in the world record; a world of one robot is that robot's (a
+    scenario file names its robot `r1` whatever id the runtime was given)."""
+    entries = [r for r in (world or {}).get("robots") or [] if isinstance(r, dict)]
+    for r in entries:
+        if str(r.get("id", r.get("robot"))) == robot:
             return r
-    return {}
+    return entries[0] if len(entries) == 1 else {}
+
+
+def scenario_world(path: str) -> dict[str, Any]:
+    """The world record of a scenario file (obstacles, starts, waypoints), for a
+    recording that has none (`virgort plot --scenario`)."""
+    from virgort.harness import scenario_config
+    from virgort.record.scenario import scenario_world as world_of
+    from virgort.sim.scenario import load_scenario
+
+    scen = load_scenario(path)
+    return world_of(scen, scenario_config(scen, source=path))
 
 
 def _xy(p: Any) -> XY | None:
@@ -119,7 +133,8 @@ def _xy(p: Any) -> XY | None:
         return None
 
 
-def _robot(rec: Loaded, robot: str, zero: int, missing: list[str]) -> RobotView:
+def _robot(rec: Loaded, robot: str, zero: int, world: dict[str, Any] | None,
+           missing: list[str]) -> RobotView:
     from virgort.record.replay import replay, transitions
 
     rv = RobotView(robot)
@@ -127,7 +142,7 @@ def _robot(rec: Loaded, robot: str, zero: int, missing: list[str]) -> RobotView:
     rv.path = [((m.log_ns - zero) / 1e9, float(m.data["x"]), float(m.data["y"])) for m in poses]
     if not poses:
         missing.append(f"{robot}: no pose channel: no path")
-    wr = _world_robot(rec.world(), robot)
+    wr = _world_robot(world, robot)
     rv.start = _xy(wr.get("start")) or (None if not rv.path else rv.path[0][1:])
     rv.waypoints = [xy for w in wr.get("waypoints") or [] if (xy := _xy(w)) is not None]
     if not rv.waypoints:  # the goals the runtime reported, in order
@@ -183,19 +198,25 @@ def _robot(rec: Loaded, robot: str, zero: int, missing: list[str]) -> RobotView:
     return rv
 
 
-def from_recording(rec: Loaded, robots: list[str]) -> RunView:
-    """The figures' data from whatever channels `rec` holds; what it lacks is listed
+def from_recording(rec: Loaded, robots: list[str], scenario: str | None = None
+                   ) -> RunView:
+    """The figures' data from whatever channels `rec` holds (the world from `scenario`,
+    a scenario file, when the recording has no world record); what it lacks is listed
     in `missing`, never an error."""
     zero = rec.zero_ns()
     missing: list[str] = []
     world = rec.world()
+    if world is None and scenario is not None:
+        world = scenario_world(scenario)
     obstacles = [o for o in (world or {}).get("obstacles") or [] if isinstance(o, dict)]
     if world is None:
-        missing.append("no world record (META_WORLD): obstacles not drawn")
+        missing.append("no world record (META_WORLD): obstacles not drawn (--scenario "
+                       "FILE draws a scenario's)")
     cfg = rec.config(robots[0]) if robots else None
-    radius = float(((cfg or {}).get("robot") or {}).get("shell_radius_m", 0.03))
+    radius = float((world or {}).get("shell_radius_m")
+                   or ((cfg or {}).get("robot") or {}).get("shell_radius_m", 0.03))
     thr = ((cfg or {}).get("detector") or {}).get("threshold_ut")
-    views = [_robot(rec, r, zero, missing) for r in robots]
+    views = [_robot(rec, r, zero, world, missing) for r in robots]
     return RunView(rec.path.stem, views, obstacles, radius,
                    None if thr is None else float(thr) * 1e-6, None, missing)
 
