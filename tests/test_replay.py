@@ -15,9 +15,8 @@ import pytest
 from tests.helpers import ROOT
 from tests.recordings import approach_recording
 from virgort.messages import Detection
+from virgort.record.encounters import Encounter, encounters, pair
 from virgort.record.reader import load
-from virgort.record.replay import Encounter, encounters, pair
-
 
 OWN = ("detector.threshold_ut=22.0", "detector.smooth_samples=5", "detector.lag_samples=36")
 
