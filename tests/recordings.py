@@ -23,11 +23,13 @@ from virgort.sim.scenario import load_scenario
 
 def approach_recording(path: Path, *, runtime_view: bool = True, robot: str = "r1",
                        seconds: float = 20.0, after_stop_s: float = 2.0,
-                       tamper_seq: int | None = None, overrides: tuple[str, ...] = ()
-                       ) -> dict:
+                       tamper_seq: int | None = None, overrides: tuple[str, ...] = (),
+                       config_extra: dict | None = None) -> dict:
     """Write the recording; return what happened (flag time, α, pose at the flag).
     `tamper_seq`: the recorded verdict of that sample gets an α one ulp off;
-    `overrides`: `--set` texts for the config the detector runs with (and is recorded)."""
+    `overrides`: `--set` texts for the config the detector runs with (and is recorded);
+    `config_extra`: {section: {key: value}} added to the recorded config only (as a file
+    from another version of virgort would carry)."""
     scen = load_scenario(shipped_scenario("paper_right"))
     cfg = scenario_config(scen, overrides=[f"robot_id={robot}", *overrides])
     world = scen.build_world(cfg)
@@ -36,7 +38,10 @@ def approach_recording(path: Path, *, runtime_view: bool = True, robot: str = "r
     speed = 0.03
     rec = Recording(path, kind="scenario" if runtime_view else "recorder")
     if runtime_view:
-        rec.config(robot, cfg.model_dump(mode="json"))
+        data = cfg.model_dump(mode="json")
+        for section, keys in (config_extra or {}).items():
+            data[section] = {**data[section], **keys}
+        rec.config(robot, data)
         rec.world({"obstacles": [ob.model_dump() for ob in scen.obstacles],
                    "robots": [{"id": robot, "start": [0.0, 0.0],
                                "waypoints": [[w.x_m, w.y_m] for w in scen.waypoints]}]})

@@ -203,3 +203,18 @@ def test_paper_right_threshold_above_the_peak_is_missed(paper) -> None:
     r = _json(virgort("replay", str(paper), "--json",
                       "--set", f"detector.threshold_ut={math.ceil(peak_ut) + 1}"))
     assert [row["status"] for row in r["encounters"]] == ["missed"]
+
+
+def test_config_keys_of_another_version(tmp_path) -> None:
+    """A recorded config with a key this version lacks outside `detector` still replays
+    exactly (only the detector section is taken); one inside `detector` is refused in
+    one line naming it."""
+    other = tmp_path / "other.mcap"
+    approach_recording(other, seconds=12.0, config_extra={"zenoh": {"future_knob": 16}})
+    r = _json(virgort("replay", str(other), "--json"))
+    assert r["config"] == "recording" and r["verdicts"]["exact"] is True
+    bad = tmp_path / "bad.mcap"
+    approach_recording(bad, seconds=12.0, config_extra={"detector": {"future_knob": 1}})
+    res = virgort("replay", str(bad))
+    assert res.returncode == 2 and "detector.future_knob" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from virgort.config import VirgoConfig, build_config, parse_override, with_overrides
+from virgort.config import VirgoConfig, parse_override, with_overrides
 from virgort.detector.detector import Detector
 from virgort.errors import ConfigError, UsageError
 from virgort.messages import Detection, MagSample
@@ -103,15 +103,20 @@ class Replay:
 
 
 def base_config(rec: Loaded, robot: str, fallback: VirgoConfig) -> tuple[VirgoConfig, str]:
-    """The config the robot ran with (META_CONFIG), or `fallback` when not recorded."""
+    """`fallback` with the detector section the robot ran with (META_CONFIG), or
+    `fallback` alone when none was recorded. Only that section is taken, strictly: the
+    rest did not act on the samples, and a file from another version may carry keys
+    this one does not know."""
     data = rec.config(robot)
-    if data is None:
+    det = None if data is None else data.get("detector")
+    if not isinstance(det, dict):
         return fallback, "not recorded: --config or the defaults"
     try:
-        return build_config(data, source=f"{rec.path} (recorded config)"), "recording"
+        return with_overrides(fallback, {"detector": det},
+                              source=f"{rec.path} (recorded config)"), "recording"
     except ConfigError as exc:
-        raise UsageError(f"{rec.path}: the recorded config does not load here: {exc}",
-                         field="FILE") from exc
+        raise UsageError(f"{rec.path}: the recorded detector config does not load here: "
+                         f"{exc}", field="FILE") from exc
 
 
 def _sample(d: dict[str, Any]) -> MagSample:
