@@ -141,3 +141,37 @@ def test_plot_of_a_run_over_the_serial_bridge(tmp_path) -> None:
     r = json.loads(rep.stdout)
     assert r["verdicts"]["exact"] is True and r["verdicts"]["compared"] > 100
     assert r["encounters"] and all(row["status"] == "same" for row in r["encounters"])
+
+
+# ---------------------------------------------------------------- demo and scenario runs
+
+
+def test_an_in_process_run_and_its_recording_give_the_same_figure_data(tmp_path) -> None:
+    """`demo`/`scenario --plot` (from the run) and `plot` (from the recording of that
+    run) build the same path figure: the same obstacle, target, detection point and P_I."""
+    from virgort.harness import load_and_run, shipped_scenario
+
+    out = tmp_path / "paper_right.mcap"
+    result = load_and_run(shipped_scenario("paper_right"), record=out)
+    a = view.from_result(result)
+    b = view.from_recording(load(out), ["r1"])
+    assert b.missing == []
+    assert a.obstacles == b.obstacles and a.shell_radius_m == b.shell_radius_m
+    [ra], [rb] = a.robots, b.robots
+    assert ra.waypoints == rb.waypoints == [(0.8, 0.0)]
+    assert len(ra.detections) == len(rb.detections) == 1
+    assert rb.detections[0] == pytest.approx(ra.detections[0], abs=1e-4)
+    assert len(ra.intermediates) == len(rb.intermediates) == 1
+    assert rb.intermediates[0] == pytest.approx(ra.intermediates[0], abs=1e-4)
+
+
+def test_demo_writes_the_recorded_figures(tmp_path) -> None:
+    """`virgort demo` keeps its files (NAME.png, NAME.json) and adds each run's
+    recording with its field and wheels figures."""
+    res = virgort("demo", "--out", str(tmp_path))
+    assert res.returncode == 0, res.stderr[-2000:]
+    for name in ("paper_right", "paper_left"):
+        for tail in (".png", "_field.png", "_wheels.png"):
+            assert (tmp_path / f"{name}{tail}").read_bytes()[:8] == PNG
+        assert (tmp_path / f"{name}.json").is_file()
+        assert load(tmp_path / f"{name}.mcap").stream("r1", "detection")

@@ -43,3 +43,21 @@ def plot_scenario(result: ScenarioResult, path: str | Path) -> Path:
     from virgort.figures import draw, view
 
     return draw.path_figure(view.from_result(result), path)
+
+
+def plot_recorded(recording: str | Path, out: str | Path, stem: str) -> list[Path]:
+    """The field and wheels figures of a recording's robots (`virgort plot`'s), as
+    `<stem>_field.png` and `<stem>_wheels.png` (`_<robot>` added for several robots)."""
+    from virgort.figures import draw, view
+    from virgort.record.reader import load
+
+    rec = load(recording)
+    run = view.from_recording(rec, rec.robots)
+    many = len(run.robots) > 1
+    paths = []
+    for r in run.robots:
+        tail = f"_{r.robot}" if many else ""
+        if r.signal is not None:
+            paths.append(draw.field_figure(run, Path(out) / f"{stem}{tail}_field.png", r))
+        paths.append(draw.wheels_figure(run, Path(out) / f"{stem}{tail}_wheels.png", r))
+    return paths

@@ -284,7 +284,7 @@ def _write_failures(out: Path, flag: str, report: dict[str, Any],
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from virgort.cli.plots import plot_scenario
+    from virgort.cli.plots import plot_recorded, plot_scenario
 
     out = Path(args.out)
     try:  # before the runs: a folder we cannot make is a usage error, not a traceback
@@ -299,12 +299,14 @@ def _demo(args: argparse.Namespace) -> int:
         progress(f"running {name} …")
         try:
             r = load_and_run(shipped_scenario(name), config_file=args.config,
-                             overrides=args.overrides, progress=progress)
+                             overrides=args.overrides, progress=progress,
+                             record=out / f"{name}.mcap")
         except ConfigError as exc:
             sys.stderr.write(f"virgort: error: {exc}\n")
             return EXIT_USAGE
         results.append(r)
         plot_scenario(r, out / f"{name}.png")
+        plot_recorded(out / f"{name}.mcap", out, name)  # Figs. 15-16, wheels and state
         (out / f"{name}.json").write_text(_json(r.summary()))
     if args.json:
         print_json([r.summary() for r in results])
