@@ -218,3 +218,21 @@ def test_config_keys_of_another_version(tmp_path) -> None:
     res = virgort("replay", str(bad))
     assert res.returncode == 2 and "detector.future_knob" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr
+
+
+def test_a_recording_cut_short_is_replayed_up_to_the_damage(paper, tmp_path) -> None:
+    """A file whose writer never closed it (cut at 60 %): the verdicts before the cut
+    still come back exactly, and the report says the file ends early; a file with no
+    readable record stays an error."""
+    data = paper.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 6 // 10])
+    r = _json(virgort("replay", str(cut), "--json"))
+    assert any("ends early" in n for n in r["notes"])
+    assert r["verdicts"]["exact"] is True and 500 < r["verdicts"]["compared"] < 2900
+    res = virgort("plot", str(cut), "-o", str(tmp_path / "fig"))
+    assert res.returncode == 0 and "ends early" in res.stderr, res.stderr
+    stub = tmp_path / "stub.mcap"
+    stub.write_bytes(data[:40])
+    res = virgort("replay", str(stub))
+    assert res.returncode == 2 and "stub.mcap" in res.stderr

@@ -64,7 +64,7 @@ def _replay(args: argparse.Namespace) -> int:
 
     detector_overrides(args.overrides)  # before reading a large file
     out = _out_dir(args.plot, "--plot") if args.plot else None
-    rec = load(args.file)
+    rec = load(args.file, salvage=True)
     robot = robot_of(rec, args.robot)
     fallback = config_from_args(argparse.Namespace(config=args.config, overrides=[]))
     report = replay(rec, robot, args.overrides, fallback)
@@ -133,7 +133,7 @@ def _plot(args: argparse.Namespace) -> int:
     from virgort.record.replay import robot_of
 
     out = _out_dir(args.out, "-o")
-    rec = load(args.file)
+    rec = load(args.file, salvage=True)
     robots = [robot_of(rec, args.robot)] if args.robot else rec.robots
     if not robots:
         raise UsageError(f"{rec.path}: no robot's channels in the recording", field="FILE")

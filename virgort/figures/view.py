@@ -205,6 +205,9 @@ def from_recording(rec: Loaded, robots: list[str], scenario: str | None = None
     in `missing`, never an error."""
     zero = rec.zero_ns()
     missing: list[str] = []
+    if rec.truncated:
+        missing.append("the file ends early (its writer did not close it): drawn up to "
+                       "where it is damaged")
     world = rec.world()
     if world is None and scenario is not None:
         world = scenario_world(scenario)

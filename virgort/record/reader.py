@@ -5,13 +5,16 @@ metadata records, and the sequence gaps of every numbered stream."""
 from __future__ import annotations
 
 import json
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mcap import records as mrec
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
 
 from virgort.errors import UsageError
 from virgort.record import channels as ch
@@ -44,6 +47,7 @@ class Loaded:
     counts: dict[str, int] = field(default_factory=dict)  # topic → messages
     schemas: dict[str, tuple[str, str]] = field(default_factory=dict)  # topic → (name, enc)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    truncated: bool = False  # read with `salvage` up to where the file is damaged
 
     @property
     def robots(self) -> list[str]:
@@ -95,32 +99,78 @@ def _open(path: Path) -> Iterator[Any]:
         raise UsageError(f"{path}: not a readable MCAP recording ({exc})", field="FILE") from exc
 
 
-def load(path: str | Path) -> Loaded:
-    """Read every message of `path`; UsageError naming FILE if it cannot be read."""
+def _add(out: Loaded, topic: str, schema: Any, encoding: str, log_time: int,
+         raw: bytes) -> None:
+    """One message into `out` (JSON channels decoded, every channel counted)."""
+    out.counts[topic] = out.counts.get(topic, 0) + 1
+    if topic not in out.schemas:
+        out.schemas[topic] = ("" if schema is None else schema.name,
+                              "" if schema is None else schema.encoding)
+    if encoding != "json":
+        return
+    where = split_topic(topic)
+    if where is None:
+        return
+    robot, spec = where
+    try:
+        data = json.loads(raw)
+    except ValueError as exc:
+        raise UsageError(f"{out.path}: a message on {topic} is not JSON ({exc})",
+                         field="FILE") from exc
+    out.json.setdefault((robot, spec.name), []).append(Message(log_time, data))
+
+
+def load(path: str | Path, *, salvage: bool = False) -> Loaded:
+    """Read every message of `path`; UsageError naming FILE if it cannot be read.
+    `salvage`: a file that ends early (its writer killed, the disk full) is read up to
+    the damage instead (`Loaded.truncated`), if anything before it can be read."""
     p = Path(path)
+    try:
+        return _load(p)
+    except UsageError:
+        if not salvage or not p.is_file():
+            raise
+        out = _salvage(p)
+        if not out.counts:
+            raise
+        return out
+
+
+def _load(p: Path) -> Loaded:
     out = Loaded(p)
     for schema, channel, message in _open(p):
-        topic = channel.topic
-        out.counts[topic] = out.counts.get(topic, 0) + 1
-        if topic not in out.schemas:
-            out.schemas[topic] = ("" if schema is None else schema.name,
-                                  "" if schema is None else schema.encoding)
-        if channel.message_encoding != "json":
-            continue
-        where = split_topic(topic)
-        if where is None:
-            continue
-        robot, spec = where
-        try:
-            data = json.loads(message.data)
-        except ValueError as exc:
-            raise UsageError(f"{p}: a message on {topic} is not JSON ({exc})",
-                             field="FILE") from exc
-        out.json.setdefault((robot, spec.name), []).append(Message(message.log_time, data))
+        _add(out, channel.topic, schema, channel.message_encoding, message.log_time,
+             message.data)
     try:
         with p.open("rb") as f:
             for rec in make_reader(f).iter_metadata():
                 out.metadata[rec.name] = dict(rec.metadata)
     except (McapError, OSError, ValueError) as exc:
         raise UsageError(f"{p}: cannot read its metadata ({exc})", field="FILE") from exc
+    return out
+
+
+def _salvage(p: Path) -> Loaded:
+    """Records in file order up to the first that cannot be read; streams sorted by
+    log time as `_load` gives them."""
+    out = Loaded(p, truncated=True)
+    schemas: dict[int, mrec.Schema] = {}
+    channels: dict[int, mrec.Channel] = {}
+    try:
+        with p.open("rb") as f:
+            for rec in StreamReader(f).records:
+                if isinstance(rec, mrec.Schema):
+                    schemas[rec.id] = rec
+                elif isinstance(rec, mrec.Channel):
+                    channels[rec.id] = rec
+                elif isinstance(rec, mrec.Metadata):
+                    out.metadata[rec.name] = dict(rec.metadata)
+                elif isinstance(rec, mrec.Message) and rec.channel_id in channels:
+                    c = channels[rec.channel_id]
+                    _add(out, c.topic, schemas.get(c.schema_id), c.message_encoding,
+                         rec.log_time, rec.data)
+    except (McapError, OSError, ValueError, EOFError, struct.error):
+        pass  # the damage: what came before it is kept
+    for msgs in out.json.values():
+        msgs.sort(key=lambda m: m.log_ns)
     return out

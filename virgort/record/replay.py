@@ -277,6 +277,9 @@ def replay(rec: Loaded, robot: str, overrides: Sequence[str] = (),
 
 
 def _notes(r: Replay, rec: Loaded, robot: str) -> None:
+    if rec.truncated:
+        r.notes.append("the file ends early (its writer did not close it): replayed up to "
+                       "where it is damaged")
     if r.speed_source == "pose":
         r.notes.append("no detection channel: the speed given to the detector is the last "
                        "recorded pose's at or before each sample, so the result is "
