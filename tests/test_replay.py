@@ -236,3 +236,20 @@ def test_a_recording_cut_short_is_replayed_up_to_the_damage(paper, tmp_path) -> 
     stub.write_bytes(data[:40])
     res = virgort("replay", str(stub))
     assert res.returncode == 2 and "stub.mcap" in res.stderr
+
+
+def test_which_robot() -> None:
+    """The only robot by default; with several, --robot must name one of them."""
+    from pathlib import Path
+
+    from virgort.errors import UsageError
+    from virgort.record.reader import Loaded, Message
+    from virgort.record.replay import robot_of
+
+    one = Loaded(Path("f.mcap"), {("a", "mag"): [Message(0, {})]})
+    two = Loaded(Path("f.mcap"), {("a", "mag"): [Message(0, {})], ("b", "mag"): []})
+    assert robot_of(one, None) == "a" and robot_of(two, "b") == "b"
+    with pytest.raises(UsageError, match="holds robots a, b; name one"):
+        robot_of(two, None)
+    with pytest.raises(UsageError, match=r"--robot c: not in f\.mcap"):
+        robot_of(two, "c")
