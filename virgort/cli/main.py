@@ -22,6 +22,7 @@ SUBCOMMAND_MODULES = [
     "virgort.cli.sim",
     "virgort.cli.run",
     "virgort.cli.cmd",
+    "virgort.cli.record",
     "virgort.cli.router",
     "virgort.cli.bridge",
 ]

@@ -91,6 +91,11 @@ class ZenohConfig(Section):
         1000, ge=100, le=60_000,
         description="Link lease: a frozen peer is seen after about this (at most a minute), ms.",
     )
+    tx_queue_batches: int = Field(
+        16, ge=1, le=64,
+        description="Batches a link may queue for sending at data priority (Zenoh's "
+        "default 2 drops samples when a busy machine delays the sender ~10 ms).",
+    )
     config_file: str | None = Field(None, description="A Zenoh JSON5 config loaded first.")
 
 

@@ -53,23 +53,27 @@ def _finite(x: float | None) -> float | None:
 
 
 class Recording:
-    """An MCAP file being written (and optionally a live Foxglove server)."""
+    """An MCAP file being written (and optionally a live Foxglove server). With `path`
+    None there is no file: only the live server (`serve`) sees the channels, and the
+    metadata (`config`, `world`) goes nowhere."""
 
-    def __init__(self, path: str | Path, *, kind: str = "recorder",
+    def __init__(self, path: str | Path | None, *, kind: str = "recorder",
                  overwrite: bool = True) -> None:
-        self.path = Path(path)
+        self.path = None if path is None else Path(path)
         self._ctx = foxglove.Context()
-        try:
-            self._mcap = foxglove.open_mcap(str(self.path), allow_overwrite=overwrite,
-                                            context=self._ctx)
-        except Exception as exc:  # the SDK raises its own error types for I/O
-            raise UsageError(f"cannot write {self.path}: {exc}", field="record") from exc
+        self._mcap: Any = None
+        if self.path is not None:
+            try:
+                self._mcap = foxglove.open_mcap(str(self.path), allow_overwrite=overwrite,
+                                                context=self._ctx)
+            except Exception as exc:  # the SDK raises its own error types for I/O
+                raise UsageError(f"cannot write {self.path}: {exc}", field="record") from exc
         self._lock = threading.Lock()
         self._channels: dict[tuple[str, str], Any] = {}
         self._seq: dict[tuple[str, str], int] = {}
         self._server: Any = None
         self.counts: dict[str, int] = {}
-        self._mcap.write_metadata(ch.META_RECORDING, {"kind": kind, "writer": "virgort"})
+        self._meta(ch.META_RECORDING, {"kind": kind, "writer": "virgort"})
 
     # ---------------------------------------------------------------- plumbing
 
@@ -120,13 +124,22 @@ class Recording:
 
     # ---------------------------------------------------------------- metadata
 
-    def config(self, robot: str, config: Mapping[str, Any]) -> None:
-        """The effective config `robot` ran with (what `replay` re-runs the detector on)."""
-        self._mcap.write_metadata(f"{ch.META_CONFIG}/{robot}",
-                                  {"robot": robot, "config": json.dumps(config)})
+    def _meta(self, name: str, record: dict[str, str]) -> None:
+        if self._mcap is not None:
+            self._mcap.write_metadata(name, record)
+
+    def config(self, robot: str, config: Mapping[str, Any], *,
+               source: str | None = None) -> None:
+        """The effective config `robot` ran with (what `replay` re-runs the detector on);
+        `source` says where it came from when that is not the runtime itself (the
+        recorder's own flags, with or without the runtime's live parameters)."""
+        record = {"robot": robot, "config": json.dumps(config)}
+        if source is not None:
+            record["source"] = source
+        self._meta(f"{ch.META_CONFIG}/{robot}", record)
 
     def world(self, world: Mapping[str, Any]) -> None:
-        self._mcap.write_metadata(ch.META_WORLD, {"world": json.dumps(world)})
+        self._meta(ch.META_WORLD, {"world": json.dumps(world)})
 
     # ---------------------------------------------------------------- wire streams
 
@@ -218,7 +231,9 @@ class Recording:
         if self._server is not None:
             self._server.stop()
             self._server = None
-        self._mcap.close()
+        if self._mcap is not None:
+            self._mcap.close()
+            self._mcap = None
 
     def __enter__(self) -> Recording:
         return self

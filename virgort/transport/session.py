@@ -113,6 +113,11 @@ def build_zenoh_config(
         _insert(conf, "scouting/gossip/enabled", bool(zc.gossip_scouting))
     if "lease_ms" in explicit:
         _insert(conf, "transport/link/tx/lease", int(zc.lease_ms))
+    if "tx_queue_batches" in explicit:
+        # Each express sample (mag, pose, wheels) is a batch of its own: two slots
+        # fill in ~10 ms at the plant's rates, and a sender held up that long on a
+        # loaded machine then drops (congestion control DROP) -- seen as seq gaps.
+        _insert(conf, "transport/link/tx/queue/size/data", int(zc.tx_queue_batches))
     return conf
 
 
