@@ -1,0 +1,200 @@
+"""`virgort record` and `virgort view` over real Zenoh on loopback: the recorder keeps
+every sample the robot's keys carry (0 lost by sequence number), its file opens in the
+`mcap` reader with Foxglove's schemas, and the live view speaks the Foxglove WebSocket
+protocol to a real client that decodes the advertised protobuf schema."""
+
+from __future__ import annotations
+
+import base64
+import json
+import signal
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from websockets.sync.client import connect
+
+from tests.helpers import ROOT, Watch, free_tcp_port, start_mission, wait
+from virgort.messages import MagSample, Pose
+from virgort.record import channels as ch
+from virgort.record.reader import load
+from virgort.record.wire import WireRecorder
+from virgort.record.writer import Recording
+from virgort.transport import codec
+from virgort.transport.keys import RobotKeys
+
+pytestmark = [pytest.mark.zenoh]
+
+SCENARIO = str(ROOT / "config" / "scenarios" / "paper_right.toml")
+# What a recorder on the wire writes: the keys, the pose again in Foxglove's schemas,
+# the transitions out of the events, and the scene (a scenario was given).
+WIRE = ("mag", "pose", "pose_in_frame", "tf", "plant_status", "wheels", "runtime_status",
+        "events", "transitions", "scene")
+
+
+def _virgort(*argv: str) -> list[str]:
+    return [sys.executable, "-m", "virgort", *argv]
+
+
+# --------------------------------------------------------------------------- in process
+
+
+def test_the_recorder_counts_and_skips_what_does_not_decode(zenoh_pair, tmp_path: Path):
+    """Garbage on a key is counted as a decode error and skipped; the samples around it
+    are written, and a sample missing from the wire shows as a gap in the file."""
+    a, b = zenoh_pair
+    path = tmp_path / "bad.mcap"
+    keys = RobotKeys("r1")
+    with Recording(path) as rec:
+        wire = WireRecorder(rec, ["r1"])
+        wire.subscribe(b)
+        time.sleep(0.3)  # routes form
+        for seq in (1, 2, 4, 5):  # 3 never sent
+            a.put(keys.mag, codec.encode_mag(MagSample(0.1 * seq, seq, 1e-5, 0.0, -4e-5, 0.0)))
+            if seq == 2:
+                a.put(keys.mag, b'{"t": 0.25, "seq": "three"}')
+                a.put(keys.pose, b"\xff not json")
+        a.put(keys.pose, codec.encode_pose(Pose(0.5, 1, 0.1, 0.0, 0.0)))
+        assert wait(lambda: len(wire._queue) >= 7, 5)
+        wire.drain()
+        wire.close()
+    assert wire.counts["r1/sensor/mag"] == 4 and wire.counts["r1/state/pose"] == 1
+    assert wire.decode_errors["r1/sensor/mag"] == 1
+    assert wire.decode_errors["r1/state/pose"] == 1
+    assert "decode errors 2" in wire.summary()
+    got = load(path)
+    assert [m.data["seq"] for m in got.stream("r1", "mag")] == [1, 2, 4, 5]
+    assert got.seq_gaps()[("r1", "mag")] == 1
+
+
+# --------------------------------------------------------------------------- processes
+
+
+@pytest.mark.slow
+def test_record_over_zenoh_keeps_every_sample(procs, tmp_path: Path) -> None:
+    """sim + run + record on loopback, a goto past an obstacle: the mcap reader opens the
+    file, every wire channel is there in its schema, and no numbered stream lost one."""
+    p = procs(sim_args=["--scenario", SCENARIO], run_args=["--scenario", SCENARIO])
+    out = tmp_path / "wire.mcap"
+    p.start("record", ["record", "--robot", "r1", "-o", str(out), "--scenario", SCENARIO,
+                       "--duration", "22"])
+    rec = p.procs["record"]
+    assert rec.stderr is not None
+    line = rec.stderr.readline()  # printed once its subscribers are declared
+    assert "following r1" in line, line + rec.stderr.read()
+    with p.session() as s:
+        w = Watch(s, "r1")
+        start_mission(p, w, x="0.8")
+        stdout, stderr = rec.communicate(timeout=60)
+    assert rec.returncode == 0, stdout + stderr
+    assert "decode errors 0; dropped 0" in stdout, stdout
+    got = load(out)
+    for name in WIRE:
+        spec = ch.BY_NAME[name]
+        topic = spec.topic_for("r1")
+        assert got.counts.get(topic, 0) > 0, (topic, got.counts)
+        want = (spec.foxglove, "protobuf") if spec.foxglove else (
+            spec.schema["title"] if spec.schema else "", "jsonschema")
+        assert got.schemas[topic] == want, topic
+    # every numbered stream in the file, none with a sample missing
+    gaps = got.seq_gaps()
+    assert {n for (_, n) in gaps} == {n for n in WIRE if ch.BY_NAME[n].seq}
+    assert all(v == 0 for v in gaps.values()), gaps
+    # the mag stream ran at its rate the whole time (not a handful at the start)
+    mags = got.stream("r1", "mag")
+    assert (mags[-1].log_ns - mags[0].log_ns) / 1e9 > 10 and len(mags) > 500
+    modes = [m.data["to"] for m in got.stream("r1", "transitions")]
+    assert modes[0] == "tracking" and {"braking", "stopping"} & set(modes), modes
+    assert got.world() is not None and got.world()["obstacles"][0]["kind"] == "box"
+    cfg = got.config("r1")
+    assert cfg is not None and cfg["controller"]["cruise_speed_mps"] == 0.03
+    print(f"\nrecorded {len(mags)} mag samples; {stdout.strip()}")
+
+
+def _pose_class(schema_b64: str) -> Any:
+    """The protobuf message class of `foxglove.PoseInFrame` from an advertised schema."""
+    fds = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(schema_b64))
+    pool = descriptor_pool.DescriptorPool()
+    for f in fds.file:
+        pool.Add(f)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName("foxglove.PoseInFrame"))
+
+
+@pytest.mark.slow
+def test_view_streams_the_pose_to_a_foxglove_websocket_client(procs) -> None:
+    """`virgort view` serves Foxglove's WebSocket protocol on 127.0.0.1: a client that
+    subscribes to the PoseInFrame channel decodes poses whose x grows as the robot drives."""
+    p = procs()
+    port = free_tcp_port()
+    p.start("view", ["view", "--robot", "r1", "--port", str(port)])
+    view = p.procs["view"]
+    assert view.stderr is not None
+    for _ in range(2):  # "Foxglove live view on ..." then "following r1"
+        line = view.stderr.readline()
+        if "ws://" in line:
+            break
+    assert f"ws://127.0.0.1:{port}" in line, line
+    with p.session() as s:
+        w = Watch(s, "r1")
+        start_mission(p, w, x="1.0")
+        xs: list[float] = []
+        with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
+                     open_timeout=5) as ws:
+            info = json.loads(ws.recv(timeout=5))
+            assert info["op"] == "serverInfo"
+            channels: dict[str, dict[str, Any]] = {}
+            deadline = time.monotonic() + 10
+            topic = "/virgo/r1/pose"
+            while topic not in channels and time.monotonic() < deadline:
+                msg = ws.recv(timeout=5)
+                if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
+                    for c in json.loads(msg)["channels"]:
+                        channels[c["topic"]] = c
+            chan = channels[topic]
+            assert (chan["schemaName"], chan["encoding"]) == ("foxglove.PoseInFrame",
+                                                              "protobuf")
+            pose_in_frame = _pose_class(chan["schema"])
+            ws.send(json.dumps({"op": "subscribe",
+                                "subscriptions": [{"id": 7, "channelId": chan["id"]}]}))
+            deadline = time.monotonic() + 4
+            while time.monotonic() < deadline:
+                msg = ws.recv(timeout=5)
+                if isinstance(msg, str):
+                    continue  # more advertisements, status
+                op, sub_id, _log_ns = struct.unpack_from("<BIQ", msg)
+                assert (op, sub_id) == (1, 7)
+                m = pose_in_frame.FromString(msg[13:])
+                assert m.frame_id == ch.WORLD_FRAME
+                xs.append(m.pose.position.x)
+    assert len(xs) > 100, len(xs)  # ~100 Hz for 4 s, less whatever a busy machine delays
+    assert xs[-1] - xs[0] > 0.05, (xs[0], xs[-1])  # 0.03 m/s or more for 4 s
+    view.send_signal(signal.SIGINT)
+    stdout, stderr = view.communicate(timeout=20)
+    assert view.returncode == 0, stdout + stderr
+    print(f"\nlive view: {len(xs)} poses, x {xs[0]:.3f} → {xs[-1]:.3f} m")
+
+
+def test_bad_flags_name_the_flag_and_exit_2(tmp_path: Path) -> None:
+    """A bad flag or an unwritable file: one line naming it, exit 2, no traceback."""
+    cases = [
+        (["record", "--robot", "r1"], "-o/--output"),
+        (["record", "-o", str(tmp_path / "x.mcap"), "--duration", "-1"], "--duration"),
+        (["record", "-o", str(tmp_path / "no" / "x.mcap"), "--duration", "1"], "-o:"),
+        (["record", "-o", str(tmp_path / "x.mcap"), "--foxglove", "70000"], "--foxglove"),
+        (["record", "-o", str(tmp_path / "x.mcap"), "--robot", "a/b"], "--robot"),
+        (["view", "--port", "-3"], "--port"),
+        (["view", "--scenario", str(tmp_path / "missing.toml")], "missing.toml"),
+    ]
+    for argv, names in cases:
+        r = subprocess.run(_virgort(*argv), cwd=ROOT, capture_output=True, text=True,
+                           timeout=60)
+        assert r.returncode == 2, (argv, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and names in lines[0], (argv, r.stderr)
+        assert "Traceback" not in r.stderr
+
