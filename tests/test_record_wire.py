@@ -17,6 +17,7 @@ from typing import Any
 
 import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from mcap.reader import make_reader
 from websockets.sync.client import connect
 
 from tests.helpers import ROOT, Watch, free_tcp_port, start_mission, wait
@@ -81,12 +82,16 @@ def test_record_over_zenoh_keeps_every_sample(procs, tmp_path: Path) -> None:
     file, every wire channel is there in its schema, and no numbered stream lost one."""
     p = procs(sim_args=["--scenario", SCENARIO], run_args=["--scenario", SCENARIO])
     out = tmp_path / "wire.mcap"
+    live = free_tcp_port()
     p.start("record", ["record", "--robot", "r1", "-o", str(out), "--scenario", SCENARIO,
-                       "--duration", "22"])
+                       "--duration", "22", "--foxglove", str(live)])
     rec = p.procs["record"]
     assert rec.stderr is not None
-    line = rec.stderr.readline()  # printed once its subscribers are declared
-    assert "following r1" in line, line + rec.stderr.read()
+    lines = [rec.stderr.readline(), rec.stderr.readline()]  # once it serves and follows
+    assert f"ws://127.0.0.1:{live}" in lines[0] and "following r1" in lines[1], lines
+    with connect(f"ws://127.0.0.1:{live}", subprotocols=["foxglove.sdk.v1"],
+                 open_timeout=5) as ws:  # --foxglove: the same channels, live
+        assert json.loads(ws.recv(timeout=5))["op"] == "serverInfo"
     with p.session() as s:
         w = Watch(s, "r1")
         start_mission(p, w, x="0.8")
@@ -101,6 +106,10 @@ def test_record_over_zenoh_keeps_every_sample(procs, tmp_path: Path) -> None:
         want = (spec.foxglove, "protobuf") if spec.foxglove else (
             spec.schema["title"] if spec.schema else "", "jsonschema")
         assert got.schemas[topic] == want, topic
+    _every_message_decodes(out)
+    for (_, name), msgs in got.json.items():  # the fields each JSON schema requires
+        required = set((ch.BY_NAME[name].schema or {}).get("required", []))
+        assert all(required <= set(m.data) for m in msgs), name
     # every numbered stream in the file, none with a sample missing
     gaps = got.seq_gaps()
     assert {n for (_, n) in gaps} == {n for n in WIRE if ch.BY_NAME[n].seq}
@@ -116,13 +125,32 @@ def test_record_over_zenoh_keeps_every_sample(procs, tmp_path: Path) -> None:
     print(f"\nrecorded {len(mags)} mag samples; {stdout.strip()}")
 
 
-def _pose_class(schema_b64: str) -> Any:
-    """The protobuf message class of `foxglove.PoseInFrame` from an advertised schema."""
-    fds = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(schema_b64))
+def _message_class(fds_bytes: bytes, name: str) -> Any:
+    """The protobuf message class `name` from a schema (a FileDescriptorSet)."""
+    fds = descriptor_pb2.FileDescriptorSet.FromString(fds_bytes)
     pool = descriptor_pool.DescriptorPool()
     for f in fds.file:
         pool.Add(f)
-    return message_factory.GetMessageClass(pool.FindMessageTypeByName("foxglove.PoseInFrame"))
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
+
+
+def _every_message_decodes(path: Path) -> None:
+    """Every protobuf message of the file decodes with the schema the file carries."""
+    classes: dict[str, Any] = {}
+    with path.open("rb") as f:
+        for schema, _channel, message in make_reader(f).iter_messages():
+            if schema is None or schema.encoding != "protobuf":
+                continue
+            if schema.name not in classes:
+                classes[schema.name] = _message_class(schema.data, schema.name)
+            classes[schema.name].FromString(message.data)
+    assert set(classes) == {"foxglove.PoseInFrame", "foxglove.FrameTransform",
+                            "foxglove.SceneUpdate"}, set(classes)
+
+
+def _pose_class(schema_b64: str) -> Any:
+    """`foxglove.PoseInFrame` from a schema advertised over WebSocket (base64)."""
+    return _message_class(base64.b64decode(schema_b64), "foxglove.PoseInFrame")
 
 
 @pytest.mark.slow
