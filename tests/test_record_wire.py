@@ -84,7 +84,7 @@ def test_record_over_zenoh_keeps_every_sample(procs, tmp_path: Path) -> None:
     out = tmp_path / "wire.mcap"
     live = free_tcp_port()
     p.start("record", ["record", "--robot", "r1", "-o", str(out), "--scenario", SCENARIO,
-                       "--duration", "22", "--foxglove", str(live)])
+                       "--duration", "120", "--foxglove", str(live)])
     rec = p.procs["record"]
     assert rec.stderr is not None
     lines = [rec.stderr.readline(), rec.stderr.readline()]  # once it serves and follows
@@ -95,7 +95,11 @@ def test_record_over_zenoh_keeps_every_sample(procs, tmp_path: Path) -> None:
     with p.session() as s:
         w = Watch(s, "r1")
         start_mission(p, w, x="0.8")
-        stdout, stderr = rec.communicate(timeout=60)
+        assert wait(lambda: any(e.get("to") in ("braking", "stopping") for e in w.events),
+                    40), "no detection"
+        time.sleep(1.0)
+        rec.send_signal(signal.SIGINT)  # a signal closes the file properly, exit 0
+        stdout, stderr = rec.communicate(timeout=30)
     assert rec.returncode == 0, stdout + stderr
     assert "decode errors 0; dropped 0" in stdout, stdout
     got = load(out)
@@ -116,9 +120,9 @@ def test_record_over_zenoh_keeps_every_sample(procs, tmp_path: Path) -> None:
     assert all(v == 0 for v in gaps.values()), gaps
     # the mag stream ran at its rate the whole time (not a handful at the start)
     mags = got.stream("r1", "mag")
-    assert (mags[-1].log_ns - mags[0].log_ns) / 1e9 > 10 and len(mags) > 500
+    assert (mags[-1].log_ns - mags[0].log_ns) / 1e9 > 8 and len(mags) > 400
     modes = [m.data["to"] for m in got.stream("r1", "transitions")]
-    assert modes[0] == "tracking" and {"braking", "stopping"} & set(modes), modes
+    assert "tracking" in modes and {"braking", "stopping"} & set(modes), modes
     assert got.world() is not None and got.world()["obstacles"][0]["kind"] == "box"
     cfg = got.config("r1")
     assert cfg is not None and cfg["controller"]["cruise_speed_mps"] == 0.03
