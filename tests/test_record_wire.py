@@ -6,6 +6,7 @@ protocol to a real client that decodes the advertised protobuf schema."""
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import signal
 import struct
@@ -230,3 +231,45 @@ def test_bad_flags_name_the_flag_and_exit_2(tmp_path: Path) -> None:
         assert len(lines) == 1 and names in lines[0], (argv, r.stderr)
         assert "Traceback" not in r.stderr
 
+
+
+def _advertised(port: int, timeout: float = 15.0) -> set[str]:
+    """The topics a Foxglove server on `port` advertises within a second of the first
+    (retrying the connection until `timeout`: the daemon may still be starting)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
+                         open_timeout=5) as ws:
+                topics: set[str] = set()
+                assert json.loads(ws.recv(timeout=5))["op"] == "serverInfo"
+                with contextlib.suppress(TimeoutError):
+                    while True:
+                        m = json.loads(ws.recv(timeout=1.0))
+                        if m["op"] == "advertise":
+                            topics |= {c["topic"] for c in m["channels"]}
+                return topics
+        except OSError:
+            assert time.monotonic() < deadline, f"nothing serves on {port}"
+            time.sleep(0.2)
+
+
+@pytest.mark.slow
+def test_sim_and_run_serve_a_live_view_with_foxglove(procs) -> None:
+    """`sim --foxglove PORT` and `run --foxglove PORT` each serve the robot's channels
+    (the sim with its scenario's scene) and still exit 0 on SIGINT."""
+    ports = free_tcp_port(), free_tcp_port()
+    p = procs(sim_args=["--scenario", SCENARIO, "--foxglove", str(ports[0])],
+              run_args=["--foxglove", str(ports[1])])
+    with p.session() as s:
+        w = Watch(s, "r1")
+        assert wait(lambda: any(a for _, a in w.runtime_alive), 20), "runtime never came up"
+        sim_topics, run_topics = _advertised(ports[0]), _advertised(ports[1])
+    for topics in (sim_topics, run_topics):
+        assert {"/virgo/r1/pose", "/virgo/r1/tf", "/virgo/r1/sensor/mag"} <= topics, topics
+    assert "/virgo/r1/scene" in sim_topics
+    for name in ("run", "sim"):
+        proc = p.procs[name]
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=20)
+        assert proc.returncode == 0, stdout + stderr

@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import functools
 import sys
+from collections.abc import Coroutine, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -148,9 +150,43 @@ async def _ask_configs(session: zenoh.Session, cfgs: list[VirgoConfig],
     await stop.wait()  # a part that ends ends the daemon: wait for the others
 
 
-async def _scenes(wire: WireRecorder) -> None:
-    while True:
-        await asyncio.sleep(SCENE_EVERY_S)
+def add_foxglove_arg(p: argparse.ArgumentParser) -> None:
+    """`--foxglove PORT` for a daemon that also serves a live view (`sim`, `run`)."""
+    p.add_argument("--foxglove", type=ranged(int, 0, 65535), default=None, metavar="PORT",
+                   help="also serve the robots' keys live to Foxglove on "
+                   "ws://127.0.0.1:PORT (as `virgort view` does)")
+
+
+@contextlib.contextmanager
+def live_view(session: zenoh.Session, robots: list[str], port: int | None, prog: str,
+              stop: asyncio.Event, world: dict[str, Any] | None = None
+              ) -> Iterator[dict[str, Coroutine[Any, Any, None]]]:
+    """A daemon's `--foxglove PORT`: the parts (for `daemon.serve`) that follow
+    `robots`' keys on `session` into a live Foxglove server, until `stop` (so a
+    graceful daemon does not wait on them); none when `port` is None. The drain runs on
+    the daemon's loop every 50 ms (a runtime's loop too)."""
+    if port is None:
+        yield {}
+        return
+    rec = Recording(None)
+    wire = WireRecorder(rec, robots)
+    try:
+        _serve_live(rec, port, prog)
+        if world is not None:
+            for rid in robots:
+                wire.set_scene(rid, scene_of(world, rid, _stamp(wall_ns())))
+        wire.subscribe(session)
+        yield {"foxglove": wire.run(stop=stop), "foxglove-scene": _scenes(wire, stop)}
+    finally:
+        wire.close()
+        rec.close()
+
+
+async def _scenes(wire: WireRecorder, stop: asyncio.Event) -> None:
+    """The scene again every SCENE_EVERY_S, for a viewer that connected since."""
+    while not stop.is_set():
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(stop.wait(), SCENE_EVERY_S)
         wire.scene()
 
 
@@ -180,7 +216,7 @@ async def _record(rec: Recording, cfgs: list[VirgoConfig], zc: ZenohConfig,
             if rec.path is not None:
                 parts["config"] = _ask_configs(session, cfgs, got, stop)
             if port is not None:
-                parts["scene"] = _scenes(wire)
+                parts["scene"] = _scenes(wire, stop)
             await serve(parts, name=prog, stop=stop, duration_s=duration)
         finally:
             wire.close()

@@ -14,6 +14,7 @@ import time
 import zenoh
 
 from virgort.cli.common import EXIT_OK, EXIT_USAGE, refuse_duplicates, robot_cfg
+from virgort.cli.record import add_foxglove_arg, live_view
 from virgort.config import VirgoConfig, ZenohConfig, with_overrides
 from virgort.daemon import install_stop_signals, serve
 from virgort.runtime.clock import MonotonicClock, run_real
@@ -42,6 +43,7 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                    help="robot id (default: config robot_id); repeatable")
     p.add_argument("--scenario", metavar="FILE",
                    help="apply this scenario's config (speeds, [set]) to the runtime")
+    add_foxglove_arg(p)
     add_session_args(p)
     p.set_defaults(func=cmd_run)
 
@@ -58,7 +60,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         cfgs.append(cfg)
     refuse_duplicates([c.robot_id for c in cfgs])
     zc = zenoh_config_from_args(cfgs[0].zenoh, args)
-    return run_real(run_main(cfgs, zc))
+    return run_real(run_main(cfgs, zc, foxglove=args.foxglove))
 
 
 async def serve_robot(session: zenoh.Session, cfg: VirgoConfig, stop: asyncio.Event,
@@ -124,7 +126,8 @@ def live_runtimes(session: zenoh.Session, robot_id: str, timeout_s: float) -> li
     return sorted(found)
 
 
-async def run_main(cfgs: list[VirgoConfig], zc: ZenohConfig) -> int:
+async def run_main(cfgs: list[VirgoConfig], zc: ZenohConfig, *,
+                   foxglove: int | None = None) -> int:
     loop = asyncio.get_running_loop()
     with open_session(zc) as session:
         # One runtime per robot: refuse to start beside a live one. (Two starting at
@@ -149,6 +152,11 @@ async def run_main(cfgs: list[VirgoConfig], zc: ZenohConfig) -> int:
         # Graceful: a stop shuts every runtime down, and each brakes to a standstill
         # before its part ends. A part that fails cancels the others; a cancelled
         # runtime still brakes before its `run()` ends.
-        await serve({f"robot:{cfg.robot_id}": serve_robot(session, cfg, stop, runtimes)
-                     for cfg in cfgs}, name="run", stop=stop, on_stop=shutdown, graceful=True)
+        parts = {f"robot:{cfg.robot_id}": serve_robot(session, cfg, stop, runtimes)
+                 for cfg in cfgs}
+        # A live view (--foxglove) follows the keys until the stop: graceful waits for
+        # every part, so its parts end themselves then, as the runtimes start to brake.
+        with live_view(session, [c.robot_id for c in cfgs], foxglove, "run", stop) as view:
+            await serve({**parts, **view}, name="run", stop=stop, on_stop=shutdown,
+                        graceful=True)
         return EXIT_OK

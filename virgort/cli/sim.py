@@ -9,11 +9,14 @@ import contextlib
 import json
 import logging
 import sys
+from typing import Any
 
 from virgort.cli.common import EXIT_OK, config_from_args, ranged, refuse_duplicates
+from virgort.cli.record import add_foxglove_arg, live_view
 from virgort.config import VirgoConfig, ZenohConfig, with_overrides
 from virgort.daemon import install_stop_signals, serve
 from virgort.messages import MagSample, PlantStatus, Pose, WheelCommand
+from virgort.record.world import world_of
 from virgort.runtime.clock import MonotonicClock, run_real
 from virgort.sim.plant import run_world
 from virgort.sim.scenario import load_scenario
@@ -34,6 +37,7 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     p.add_argument("--scenario", metavar="FILE", help="scenario TOML (robots and obstacles)")
     p.add_argument("--duration", type=ranged(float, 0, lo_open=True), default=None, metavar="S",
                    help="stop after this many seconds (default: run until signalled)")
+    add_foxglove_arg(p)
     add_session_args(p)
     p.set_defaults(func=cmd_sim)
 
@@ -67,7 +71,10 @@ def cmd_sim(args: argparse.Namespace) -> int:
     cfg, world = build_world(cfg, args.robot, args.scenario)
     zc = zenoh_config_from_args(cfg.zenoh, args)
     robots = [rid for rid, r in world.robots.items() if not r.parked]
-    return run_real(sim_main(zc, world, robots, args.duration))
+    view = None if not args.scenario else world_of(load_scenario(args.scenario, cfg),
+                                                    cfg.robot_id)
+    return run_real(sim_main(zc, world, robots, args.duration, foxglove=args.foxglove,
+                             view_world=view))
 
 
 def _wire(world: SimWorld, rid: str, server: PlantServer, clock: MonotonicClock,
@@ -90,8 +97,10 @@ def _wire(world: SimWorld, rid: str, server: PlantServer, clock: MonotonicClock,
 
 
 async def sim_main(zc: ZenohConfig, world: SimWorld, robots: list[str],
-                   duration: float | None) -> int:
-    """Serve `robots` of `world` until a stop signal or `duration` seconds."""
+                   duration: float | None, *, foxglove: int | None = None,
+                   view_world: dict[str, Any] | None = None) -> int:
+    """Serve `robots` of `world` until a stop signal or `duration` seconds (and, with
+    `foxglove`, a live Foxglove view of their keys on that port)."""
     clock = MonotonicClock()
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
@@ -104,7 +113,9 @@ async def sim_main(zc: ZenohConfig, world: SimWorld, robots: list[str],
         log.info("sim: serving %s", ", ".join(robots))
         sys.stderr.write(f"virgort sim: serving {', '.join(robots)}\n")
         sys.stderr.flush()
-        await serve({"world": run_world(world, clock)}, name="sim", stop=stop,
+        view = stack.enter_context(live_view(session, robots, foxglove, "sim", stop,
+                                               view_world))
+        await serve({"world": run_world(world, clock), **view}, name="sim", stop=stop,
                     duration_s=duration)
         summary = jsonable(world.summary())
         sys.stderr.write("virgort sim: " + json.dumps(summary, default=str) + "\n")

@@ -103,10 +103,12 @@ class WireRecorder:
                 continue
             self.counts[f"{robot}/{key}"] += 1
 
-    async def run(self, period_s: float = DRAIN_PERIOD_S) -> None:
-        """`drain()` every `period_s` until cancelled, and once more on the way out."""
+    async def run(self, period_s: float = DRAIN_PERIOD_S,
+                  stop: asyncio.Event | None = None) -> None:
+        """`drain()` every `period_s` until cancelled (or `stop` is set), and once more
+        on the way out."""
         try:
-            while True:
+            while stop is None or not stop.is_set():
                 self.drain()
                 await asyncio.sleep(period_s)
         finally:
