@@ -273,3 +273,59 @@ def test_sim_and_run_serve_a_live_view_with_foxglove(procs) -> None:
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=20)
         assert proc.returncode == 0, stdout + stderr
+
+
+@pytest.mark.slow
+def test_a_viewer_records_through_the_secured_router(tmp_path: Path) -> None:
+    """With the viewer's credentials (read-only) on the shipped secured router, the
+    recorder gets every stream; the runtime's `config` verb does not answer a viewer, so
+    the recorded config says it is only the recorder's own."""
+    zdir = ROOT / "config" / "zenoh"
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    out = tmp_path / "viewer.mcap"
+
+    def role(name: str) -> list[str]:
+        return ["--zenoh-config", str(zdir / f"client-{name}.json5"), "--connect", ep]
+
+    def start(*argv: str) -> subprocess.Popen[str]:
+        return subprocess.Popen(_virgort(*argv), cwd=ROOT, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+
+    procs = [start("router", "--zenoh-config", str(zdir / "router.json5"), "--listen", ep)]
+    try:
+        host, port = ep.removeprefix("tcp/").rsplit(":", 1)
+        assert wait(lambda: _listening(host, int(port)), 15.0), "the router never listened"
+        procs.append(start("sim", "--robot", "r1", *role("plant")))
+        procs.append(start("run", "--robot", "r1", *role("runtime")))
+        rec = start("record", "--robot", "r1", "-o", str(out), "--duration", "8",
+                    *role("viewer"))
+        procs.append(rec)
+        goto = None
+        for _ in range(20):  # the runtime needs a moment to come up
+            goto = subprocess.run(_virgort("cmd", "--robot", "r1", *role("operator"),
+                                           "goto", "0.5", "0"),
+                                  cwd=ROOT, capture_output=True, text=True, timeout=30)
+            if goto.returncode == 0:
+                break
+            time.sleep(0.5)
+        assert goto is not None and goto.returncode == 0, goto.stderr if goto else ""
+        stdout, stderr = rec.communicate(timeout=40)
+        assert rec.returncode == 0, stdout + stderr
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            with contextlib.suppress(Exception):
+                p.communicate(timeout=10)
+    got = load(out)
+    for name in ("mag", "pose", "plant_status", "wheels", "runtime_status"):
+        assert got.stream("r1", name), (name, got.counts)
+    assert all(v == 0 for v in got.seq_gaps().values()), got.seq_gaps()
+    assert got.metadata[f"{ch.META_CONFIG}/r1"]["source"] == "recorder"
+
+
+def _listening(host: str, port: int) -> bool:
+    import socket
+
+    with socket.socket() as sock:
+        return sock.connect_ex((host, port)) == 0

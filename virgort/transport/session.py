@@ -21,6 +21,14 @@ from virgort.errors import TransportError
 
 log = logging.getLogger(__name__)
 _DEFAULTS = ZenohConfig()
+ZENOH_DATA_QUEUE = 2  # Zenoh's own default for transport/link/tx/queue/size/data
+
+
+def _get(conf: zenoh.Config, key: str) -> Any:
+    try:
+        return json.loads(conf.get_json(key))
+    except Exception:  # an unknown key in this zenoh version
+        return None
 
 
 def add_session_args(parser: argparse.ArgumentParser) -> None:
@@ -113,11 +121,13 @@ def build_zenoh_config(
         _insert(conf, "scouting/gossip/enabled", bool(zc.gossip_scouting))
     if "lease_ms" in explicit:
         _insert(conf, "transport/link/tx/lease", int(zc.lease_ms))
-    if "tx_queue_batches" in explicit:
-        # Each express sample (mag, pose, wheels) is a batch of its own: two slots
-        # fill in ~10 ms at the plant's rates, and a sender held up that long on a
-        # loaded machine then drops (congestion control DROP) -- seen as seq gaps.
-        _insert(conf, "transport/link/tx/queue/size/data", int(zc.tx_queue_batches))
+    # Each express sample (mag, pose, wheels) is a batch of its own: Zenoh's two slots
+    # fill in ~10 ms at the plant's rates, and a sender (or a router forwarding) held
+    # up that long on a loaded machine then drops (congestion control DROP), seen as
+    # seq gaps. So over a file too, unless the file sizes the queue itself.
+    queue = "transport/link/tx/queue/size/data"
+    if "tx_queue_batches" in explicit or _get(conf, queue) == ZENOH_DATA_QUEUE:
+        _insert(conf, queue, int(zc.tx_queue_batches))
     return conf
 
 
