@@ -22,6 +22,7 @@ from virgort.cli.common import (
     refuse_duplicates,
     robot_cfg,
 )
+from virgort.cli.record import add_foxglove_arg, live_view
 from virgort.config import VirgoConfig, ZenohConfig, with_overrides
 from virgort.daemon import install_stop_signals, serve
 from virgort.errors import UsageError
@@ -58,6 +59,7 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     p.add_argument("--record", metavar="FILE.mcap",
                    help="record the runtime's own view of every robot to this MCAP file "
                    "(wall time as log time; docs/recording.md)")
+    add_foxglove_arg(p)
     add_session_args(p)
     p.set_defaults(func=cmd_run)
 
@@ -76,7 +78,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.record:
         check_output_file(args.record, "--record")
     zc = zenoh_config_from_args(cfgs[0].zenoh, args)
-    return run_real(run_main(cfgs, zc, args.record))
+    return run_real(run_main(cfgs, zc, args.record, foxglove=args.foxglove))
 
 
 async def serve_robot(session: zenoh.Session, cfg: VirgoConfig, stop: asyncio.Event,
@@ -156,8 +158,8 @@ def live_runtimes(session: zenoh.Session, robot_id: str, timeout_s: float) -> li
     return sorted(found)
 
 
-async def run_main(cfgs: list[VirgoConfig], zc: ZenohConfig, record: str | None = None
-                   ) -> int:
+async def run_main(cfgs: list[VirgoConfig], zc: ZenohConfig, record: str | None = None, *,
+                   foxglove: int | None = None) -> int:
     loop = asyncio.get_running_loop()
     with open_session(zc) as session:
         # One runtime per robot: refuse to start beside a live one. (Two starting at
@@ -185,9 +187,13 @@ async def run_main(cfgs: list[VirgoConfig], zc: ZenohConfig, record: str | None 
         with contextlib.ExitStack() as files:
             rec = None if record is None else files.enter_context(
                 _recording(record, cfgs[0].robot_id))
-            await serve({f"robot:{cfg.robot_id}": serve_robot(session, cfg, stop, runtimes,
-                                                               rec)
-                         for cfg in cfgs}, name="run", stop=stop, on_stop=shutdown,
+            parts = {f"robot:{cfg.robot_id}": serve_robot(session, cfg, stop, runtimes, rec)
+                     for cfg in cfgs}
+            # A live view (--foxglove) follows the keys until the stop: graceful waits
+            # for every part, so its parts end themselves then, as the runtimes brake.
+            view = files.enter_context(
+                live_view(session, [c.robot_id for c in cfgs], foxglove, "run", stop))
+            await serve({**parts, **view}, name="run", stop=stop, on_stop=shutdown,
                         graceful=True)
         return EXIT_OK
 
