@@ -23,7 +23,16 @@ DOC = ROOT / "docs" / "performance.md"
 
 
 def _sections() -> dict[str, Callable[[bool], dict[str, Any]]]:
-    from bench import codecs, estop_flood, loops, magnetics, serial_bench, simspeed, stop_latency
+    from bench import (
+        codecs,
+        estop_flood,
+        loops,
+        magnetics,
+        recording,
+        serial_bench,
+        simspeed,
+        stop_latency,
+    )
 
     return {
         "loop_timing": loops.loop_timing,  # also the CPU figure (section 4)
@@ -34,6 +43,7 @@ def _sections() -> dict[str, Callable[[bool], dict[str, Any]]]:
         "codecs": codecs.run,
         "fleet": loops.fleet,
         "serial": serial_bench.run,
+        "recording": recording.run,
     }
 
 
