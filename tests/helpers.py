@@ -203,18 +203,27 @@ class Procs:
     """sim and run processes sharing a private discovery endpoint on 127.0.0.1."""
 
     def __init__(self, robot: str = "r1", sim_args: list[str] | None = None,
-                 run_args: list[str] | None = None) -> None:
+                 run_args: list[str] | None = None, *, run_env: dict[str, str] | None = None,
+                 sim: bool = True) -> None:
+        """`run_env`: added to the run process's environment only; `sim=False`: start
+        only `run` (the test starts the sim later with `start_sim`)."""
         self.robot = robot
         self.port = free_tcp_port()
         self.common = ["--set", f'zenoh.discovery_endpoint="tcp/127.0.0.1:{self.port}"']
         self.procs: dict[str, subprocess.Popen] = {}
-        self.start("sim", ["sim", "--robot", robot, *(sim_args or [])])
-        self.start("run", ["run", "--robot", robot, *RELAX, *(run_args or [])])
+        self.sim_args = sim_args or []
+        if sim:
+            self.start_sim()
+        self.start("run", ["run", "--robot", robot, *RELAX, *(run_args or [])], run_env)
 
-    def start(self, name: str, argv: list[str]) -> None:
+    def start_sim(self) -> None:
+        self.start("sim", ["sim", "--robot", self.robot, *self.sim_args])
+
+    def start(self, name: str, argv: list[str], env: dict[str, str] | None = None) -> None:
         self.procs[name] = subprocess.Popen(
             [sys.executable, "-m", "virgort", *argv, *self.common],
-            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env=None if env is None else {**os.environ, **env})
 
     def cmd(self, *words: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
         return subprocess.run(
@@ -287,18 +296,23 @@ async def plant_link(hub: str, robot: str) -> AsyncIterator[tuple[ZenohPlant, Pl
             plant.close()
 
 
-def start_bridge(fw_args: list[str], hub: str, robot: str,
-                 *bridge_args: str) -> tuple[subprocess.Popen, subprocess.Popen]:
-    """The mock firmware on a pty and `virgort bridge` for it listening on `hub`."""
+def start_bridge(fw_args: list[str], hub: str, robot: str, *bridge_args: str,
+                 serial: Callable[[str], str] | None = None,
+                 env: dict[str, str] | None = None) -> tuple[subprocess.Popen, subprocess.Popen]:
+    """The mock firmware on a pty and `virgort bridge` for it listening on `hub`; the
+    bridge is given `serial(pty path)` as its port when `serial` is set, and `env` on
+    top of this environment."""
     fw = subprocess.Popen([sys.executable, "-m", "hil.mock_firmware", *fw_args],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert fw.stdout is not None
     path = fw.stdout.readline().strip()
     br = subprocess.Popen(
-        [sys.executable, "-m", "virgort", "bridge", "--robot", robot, "--serial", path,
+        [sys.executable, "-m", "virgort", "bridge", "--robot", robot, "--serial",
+         serial(path) if serial else path,
          "--listen", hub, "--no-multicast-scouting", "--set", "zenoh.connect=[]",
          *bridge_args],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=None if env is None else {**os.environ, **env})
     return fw, br
 
 

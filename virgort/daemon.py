@@ -6,6 +6,10 @@ has passed, or a part that ends (returns or raises). On every one of those paths
 `on_stop` runs exactly to its end once (it is what leaves the wheels at zero), and only
 then are the parts that still run cancelled, or, with `graceful=True`, waited for: their
 `on_stop` ends them (a runtime brakes to a standstill before its `run()` returns).
+
+Under systemd (`NOTIFY_SOCKET` set) `serve` also speaks the notify protocol
+(`virgort.notify`): STATUS and READY from the daemon's `state`, WATCHDOG pings while
+`alive` holds, STOPPING=1 as soon as a stop begins.
 """
 
 from __future__ import annotations
@@ -15,6 +19,8 @@ import inspect
 import signal
 from collections.abc import Awaitable, Callable, Coroutine, Iterable, Mapping
 from typing import Any
+
+from virgort import notify
 
 # Every signal whose default action ends a daemon and that can be caught: each one
 # brakes the wheels to zero and exits 0, as SIGINT does. (SIGHUP: the terminal or ssh
@@ -64,6 +70,8 @@ async def serve(
     graceful: bool = False,
     duration_s: float | None = None,
     signals: Iterable[signal.Signals] = STOP_SIGNALS,
+    state: notify.StateFn | None = None,
+    alive: Callable[[], bool] | None = None,
 ) -> None:
     """Run each of `parts` as a task named `<name>:<part>` in one TaskGroup until a stop.
 
@@ -71,11 +79,22 @@ async def serve(
     part may look at it. A part's exception is raised as itself when it is the only one
     (so the CLI prints one line), else as the TaskGroup's ExceptionGroup; `on_stop` has
     run to its end before either is raised.
+
+    `state()` says whether the daemon is ready and what it waits for (default: ready,
+    "serving"); `alive()` whether its work still advances (default: the loop runs).
     """
     stop = asyncio.Event() if stop is None else stop
     install_stop_signals(stop, signals)
     finish = _Once(on_stop)
     tasks: list[asyncio.Task[object]] = []
+    notifier = notify.Notifier()
+    said_stopping = False
+
+    def stopping() -> None:
+        nonlocal said_stopping
+        if not said_stopping:
+            said_stopping = True
+            notify.stopping(notifier, f"{name}: stopping")
 
     async def part(coro: Coroutine[Any, Any, object]) -> object:
         try:
@@ -88,6 +107,7 @@ async def serve(
             await asyncio.wait_for(stop.wait(), duration_s)
         except TimeoutError:
             stop.set()
+        stopping()
         await finish()
         if not graceful:
             for t in tasks:
@@ -98,7 +118,11 @@ async def serve(
             for key, coro in parts.items():
                 tasks.append(tg.create_task(part(coro), name=f"{name}:{key}"))
             tg.create_task(watch(), name=f"{name}:stop")
+            tg.create_task(notify.supervise(
+                notifier, stop, state or (lambda: (True, f"{name}: serving")), alive,
+                notify.watchdog_period()), name=f"{name}:notify")
     except BaseExceptionGroup as group:
+        stopping()
         await finish()  # a part failed: the wheels still end stopped
         errors = group.exceptions
         if len(errors) == 1 and isinstance(errors[0], Exception):
@@ -106,4 +130,6 @@ async def serve(
         raise
     finally:
         if not finish.finished:
+            stopping()
             await finish()  # cancelled from outside, or a watcher cut short
+        notifier.close()

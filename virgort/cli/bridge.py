@@ -43,6 +43,14 @@ def _say(msg: str) -> None:
     sys.stderr.flush()
 
 
+def _state(link: SerialLink, port: str) -> tuple[bool, str]:
+    """Ready (for systemd) once the serial port is open; the Zenoh session already is."""
+    if link.connected:
+        return True, f"serial {port} open"
+    why = f": {link.last_error}" if link.last_error else ""
+    return False, f"waiting for serial {port}{why}"
+
+
 async def _serve(cfg: VirgoConfig, robot_id: str, port: str, baud: int,
                  zc: ZenohConfig) -> int:
     stop = asyncio.Event()
@@ -72,7 +80,7 @@ async def _serve(cfg: VirgoConfig, robot_id: str, port: str, baud: int,
         _say(f"robot {robot_id} up, serial {port} at {baud} baud")
         # On every way out, a stop or a failure, the robot is sent zero wheels first.
         await serve({"bridge": run_bridge()}, name="bridge", stop=stop,
-                    on_stop=bridge.stop_wheels)
+                    on_stop=bridge.stop_wheels, state=lambda: _state(link, port))
     log.info("bridge stopped; counters %s", link.counters())
     return EXIT_OK
 

@@ -46,5 +46,6 @@ async def router_main(zc: ZenohConfig) -> int:
         where = ", ".join(zc.listen) if zc.listen else "(from config file)"
         sys.stderr.write(f"virgort router: listening on {where}\n")
         sys.stderr.flush()
-        await serve({}, name="router", stop=stop)
+        await serve({}, name="router", stop=stop,
+                    state=lambda: (True, f"listening on {where}"))
         return EXIT_OK

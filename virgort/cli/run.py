@@ -150,5 +150,46 @@ async def run_main(cfgs: list[VirgoConfig], zc: ZenohConfig) -> int:
         # before its part ends. A part that fails cancels the others; a cancelled
         # runtime still brakes before its `run()` ends.
         await serve({f"robot:{cfg.robot_id}": serve_robot(session, cfg, stop, runtimes)
-                     for cfg in cfgs}, name="run", stop=stop, on_stop=shutdown, graceful=True)
+                     for cfg in cfgs}, name="run", stop=stop, on_stop=shutdown, graceful=True,
+                    state=lambda: run_state(cfgs, runtimes), alive=LoopsAlive(runtimes))
         return EXIT_OK
+
+
+def run_state(cfgs: list[VirgoConfig], runtimes: list[Runtime]) -> tuple[bool, str]:
+    """Ready (for systemd) once every robot's runtime runs with its plant link up; the
+    status line says, per robot, what it waits for or why it is held."""
+    by_id = {rt.cfg.robot_id: rt for rt in runtimes}
+    ready, words = True, []
+    for cfg in cfgs:
+        rt = by_id.get(cfg.robot_id)
+        if rt is None or not rt.running:
+            ready, say = False, "starting"
+        elif not rt.plant.link_ok():
+            ready, say = False, "waiting for its plant (no plant link)"
+        else:
+            say = f"held: {rt.safe_stop}" if rt.safe_stop else "plant link up"
+        words.append(f"{cfg.robot_id} {say}")
+    return ready, "; ".join(words)
+
+
+class LoopsAlive:
+    """True when every runtime's periodic loops (commander, controller, drivetrain) have
+    each ticked since the last call: a task stuck in an await stops the systemd
+    watchdog pings as a frozen event loop does. (Sensing is paced by the plant's data,
+    which a missing plant stops; that is a held robot, not a hung daemon.)"""
+
+    LOOPS = ("commander", "controller", "drivetrain")
+
+    def __init__(self, runtimes: list[Runtime]) -> None:
+        self._runtimes = runtimes
+        self._seen: dict[tuple[int, str], int] = {}
+
+    def __call__(self) -> bool:
+        alive = bool(self._runtimes)
+        for rt in self._runtimes:
+            for loop in self.LOOPS:
+                cycles = rt.stats[loop].cycles
+                key = (id(rt), loop)
+                alive = alive and rt.running and cycles > self._seen.get(key, -1)
+                self._seen[key] = cycles
+        return alive

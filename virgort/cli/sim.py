@@ -104,8 +104,9 @@ async def sim_main(zc: ZenohConfig, world: SimWorld, robots: list[str],
         log.info("sim: serving %s", ", ".join(robots))
         sys.stderr.write(f"virgort sim: serving {', '.join(robots)}\n")
         sys.stderr.flush()
+        serving = f"serving {', '.join(robots)}"
         await serve({"world": run_world(world, clock)}, name="sim", stop=stop,
-                    duration_s=duration)
+                    duration_s=duration, state=lambda: (True, serving))
         summary = jsonable(world.summary())
         sys.stderr.write("virgort sim: " + json.dumps(summary, default=str) + "\n")
         return EXIT_OK
