@@ -15,7 +15,9 @@ from pathlib import Path
 import pytest
 
 from virgort import notify
+from virgort.cli.run import LoopsAlive
 from virgort.daemon import serve
+from virgort.runtime.stats import LoopStats
 
 
 def _listener(address: str) -> socket.socket:
@@ -139,3 +141,33 @@ def test_serve_says_stopping_when_a_stop_begins(tmp_path, monkeypatch):
         asyncio.run(main(s))
     (msgs,) = seen_at_stop
     assert msgs[0][0] == "READY=1" and msgs[-1][0] == "STOPPING=1", msgs
+
+
+class _Rt:
+    """What `LoopsAlive` reads of a Runtime: `running` and the loops' `stats`."""
+
+    def __init__(self) -> None:
+        self.running = True
+        self.stats = {name: LoopStats(name, 100.0) for name in LoopsAlive.LOOPS}
+
+    def tick(self, *loops: str) -> None:
+        for name in loops or LoopsAlive.LOOPS:
+            self.stats[name].record(0.0, 0.0)
+
+
+def test_run_is_alive_only_while_every_periodic_loop_of_every_robot_ticks():
+    """One loop stuck in an await (the others and the event loop still running) stops
+    the pings as a frozen process does; so does a runtime that no longer runs."""
+    a, b = _Rt(), _Rt()
+    alive = LoopsAlive([a, b])  # type: ignore[list-item]
+    assert alive()  # first look: nothing to compare with yet
+    a.tick(); b.tick()  # noqa: E702
+    assert alive()
+    a.tick(); b.tick("commander", "controller")  # noqa: E702  (b's drivetrain is stuck)
+    assert not alive()
+    a.tick(); b.tick()  # noqa: E702
+    assert alive()
+    assert not alive()  # nothing ticked since
+    a.tick(); b.tick(); b.running = False  # noqa: E702
+    assert not alive()
+    assert not LoopsAlive([])()  # no runtime yet: nothing vouches for the loops

@@ -1,6 +1,6 @@
 """The shipped systemd units: valid (`systemd-analyze verify`), hardened
-(`systemd-analyze security --offline=yes` at most 2.0, "OK"), stopped by SIGTERM and
-never by SIGHUP; the bridge keeps its devices."""
+(`systemd-analyze security --offline=yes` at most 2.0, "OK"), supervised (Type=notify,
+WatchdogSec=), stopped by SIGTERM and never by SIGHUP; the bridge keeps its devices."""
 
 from __future__ import annotations
 
@@ -49,6 +49,19 @@ def test_units_stop_by_sigterm_and_never_by_sighup(shipped):
     s = _service(shipped)
     assert s["KillSignal"] == ["SIGTERM"] and s["SendSIGHUP"] == ["no"]
     assert "ExecReload" not in s
+
+
+@pytest.mark.parametrize("shipped", UNITS.values())
+def test_units_are_supervised_by_the_notify_protocol(shipped):
+    """Type=notify (READY once the plant link / serial port is up) with only the main
+    process allowed to notify, a watchdog well above the plant's 200 ms one (the wheels
+    stop before systemd acts) and a restart on failure, which includes a watchdog kill."""
+    s = _service(shipped)
+    assert s["Type"] == ["notify"] and s["NotifyAccess"] == ["main"]
+    (watchdog,) = s["WatchdogSec"]
+    assert watchdog.endswith("s") and 1.0 <= float(watchdog[:-1]) <= 5.0, watchdog
+    assert s["Restart"] == ["on-failure"]
+    assert "AF_UNIX" in s["RestrictAddressFamilies"][0].split()  # the notify socket
 
 
 def test_only_the_runtime_loses_its_devices():
