@@ -204,9 +204,10 @@ class Procs:
 
     def __init__(self, robot: str = "r1", sim_args: list[str] | None = None,
                  run_args: list[str] | None = None, *, run_env: dict[str, str] | None = None,
-                 sim: bool = True) -> None:
-        """`run_env`: added to the run process's environment only; `sim=False`: start
-        only `run` (the test starts the sim later with `start_sim`)."""
+                 sim: bool = True, run: bool = True) -> None:
+        """`run_env`: added to the run process's environment only; `sim=False`: no sim
+        yet (the test starts it with `start_sim`); `run=False`: no runtime process (the
+        test runs one otherwise, e.g. under systemd)."""
         self.robot = robot
         self.port = free_tcp_port()
         self.common = ["--set", f'zenoh.discovery_endpoint="tcp/127.0.0.1:{self.port}"']
@@ -214,7 +215,8 @@ class Procs:
         self.sim_args = sim_args or []
         if sim:
             self.start_sim()
-        self.start("run", ["run", "--robot", robot, *RELAX, *(run_args or [])], run_env)
+        if run:
+            self.start("run", ["run", "--robot", robot, *RELAX, *(run_args or [])], run_env)
 
     def start_sim(self) -> None:
         self.start("sim", ["sim", "--robot", self.robot, *self.sim_args])
