@@ -11,6 +11,8 @@
 - `plant_link`: a `ZenohPlant` with its ports and task, as the runtime side of a plant
   (a `virgort sim` or a `virgort bridge`) sees it; `start_bridge` starts the mock
   firmware and a bridge; `firmware_events` reads the firmware's JSON event lines;
+- `NotifySocket`: the socket systemd would give a daemon (NOTIFY_SOCKET), recording
+  what it is told;
 - `closing_all`: a factory whose products are all closed at the end (the `procs`
   fixture in `conftest.py` is one).
 
@@ -25,8 +27,10 @@ import itertools
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import AsyncIterator, Callable, Iterator
@@ -46,6 +50,7 @@ from virgort.transport.zenoh_plant import ZenohPlant
 __all__ = [
     "RELAX",
     "ROOT",
+    "NotifySocket",
     "Procs",
     "Watch",
     "client_session",
@@ -194,6 +199,44 @@ class Watch:
             if t >= t0 and abs(p.v) < 1e-3:
                 return t - t0
         return None
+
+
+# --------------------------------------------------------------------------- systemd
+
+
+class NotifySocket:
+    """A bound AF_UNIX datagram socket and a thread recording (arrival, fields)."""
+
+    def __init__(self) -> None:
+        self.dir = tempfile.mkdtemp(prefix="vnotify", dir="/tmp")  # short: sun_path ≤ 108
+        self.path = str(Path(self.dir) / "notify")
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self.sock.bind(self.path)
+        self.sock.settimeout(0.1)
+        self.got: list[tuple[float, list[str]]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while not self._stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                data = self.sock.recv(65536)
+                self.got.append((time.monotonic(), data.decode().split("\n")))
+
+    def times(self, field: str, start: float = 0.0, end: float = float("inf")) -> list[float]:
+        return [t for t, fs in list(self.got) if field in fs and start <= t < end]
+
+    def statuses(self) -> list[str]:
+        return [f[7:] for _, fs in list(self.got) for f in fs if f.startswith("STATUS=")]
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2)
+        self.sock.close()
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+            os.rmdir(self.dir)
 
 
 # --------------------------------------------------------------------------- processes

@@ -1,7 +1,7 @@
 """The systemd notify protocol (`virgort.notify`) on sockets the tests open: datagrams to a
 path and to an abstract socket, nothing without NOTIFY_SOCKET, no exception when nobody
 listens; `supervise` says READY only when ready and pings only while alive; `serve`
-says STOPPING=1 when a stop begins."""
+says STOPPING=1 when a stop begins; a blocked event loop stops the pings."""
 
 from __future__ import annotations
 
@@ -9,15 +9,22 @@ import asyncio
 import logging
 import os
 import socket
+import time
 import uuid
 from pathlib import Path
 
 import pytest
 
+from tests.helpers import NotifySocket
 from virgort import notify
-from virgort.cli.run import LoopsAlive
+from virgort.cli.run import LoopsAlive, run_state
+from virgort.config import VirgoConfig
 from virgort.daemon import serve
+from virgort.runtime.clock import MonotonicClock
+from virgort.runtime.runtime import Runtime
 from virgort.runtime.stats import LoopStats
+from virgort.sim.plant import InProcessPlant
+from virgort.sim.world import SimWorld
 
 
 def _listener(address: str) -> socket.socket:
@@ -171,3 +178,46 @@ def test_run_is_alive_only_while_every_periodic_loop_of_every_robot_ticks():
     a.tick(); b.tick(); b.running = False  # noqa: E702
     assert not alive()
     assert not LoopsAlive([])()  # no runtime yet: nothing vouches for the loops
+
+
+def test_a_blocked_event_loop_stops_the_pings_though_its_threads_run(monkeypatch):
+    """A real runtime (in-process plant, real time) under `serve`, as `virgort run` has
+    it: its drivetrain tick blocks the event loop for 0.6 s once. No WATCHDOG=1 in
+    that time (a pinger on a thread of its own would go on), pings before and after;
+    READY=1 (the plant link is up) and STOPPING=1 at the end."""
+    n = NotifySocket()
+    monkeypatch.setenv("NOTIFY_SOCKET", n.path)
+    monkeypatch.setenv("WATCHDOG_USEC", "200000")  # pings every 0.1 s
+    monkeypatch.delenv("WATCHDOG_PID", raising=False)
+    cfg = VirgoConfig()
+    world = SimWorld(cfg)
+    world.add_robot("r1", 0.0, 0.0, 0.0)
+    clock = MonotonicClock()
+    rt = Runtime(cfg, InProcessPlant(world, "r1", clock), clock)
+    tick, frozen = rt._drivetrain_tick, []
+
+    def drivetrain(now: float) -> None:
+        tick(now)
+        if not frozen and now - rt.safety.started_at > 1.0:
+            frozen.append(time.monotonic())
+            time.sleep(0.6)  # the whole loop stands still; Zenoh-like threads do not
+            frozen.append(time.monotonic())
+
+    rt._drivetrain_tick = drivetrain  # type: ignore[method-assign]
+
+    async def main() -> None:
+        await serve({"robot": rt.run()}, name="run", signals=(), graceful=True,
+                    on_stop=rt.shutdown, duration_s=2.5,
+                    state=lambda: run_state([cfg], [rt]), alive=LoopsAlive([rt]))
+
+    try:
+        asyncio.run(main())
+        time.sleep(0.1)
+    finally:
+        n.close()
+    start, end = frozen
+    pings = n.times("WATCHDOG=1")
+    assert n.times("READY=1") and n.times("STOPPING=1")
+    assert len(n.times("WATCHDOG=1", 0, start)) >= 5
+    assert n.times("WATCHDOG=1", start + 0.02, end) == [], (start, end, pings)
+    assert len(n.times("WATCHDOG=1", end)) >= 5

@@ -6,61 +6,20 @@ stopped the wheels long before systemd's deadline), and says STOPPING=1 on SIGTE
 
 from __future__ import annotations
 
-import contextlib
 import itertools
-import os
 import signal
-import socket
 import statistics
-import tempfile
-import threading
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
-from tests.helpers import Procs, Watch, hub_endpoint, ready, start_bridge, wait
+from tests.helpers import NotifySocket, Procs, Watch, hub_endpoint, ready, start_bridge, wait
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
 
 WATCHDOG_USEC = 400_000  # pings every 0.2 s
 SHIPPED_EARLIEST_KILL_S = 1.0  # WatchdogSec=2s minus a 1 s ping period
-
-
-class NotifySocket:
-    """A bound AF_UNIX datagram socket and a thread recording (arrival, fields)."""
-
-    def __init__(self) -> None:
-        self.dir = tempfile.mkdtemp(prefix="vnotify", dir="/tmp")  # short: sun_path ≤ 108
-        self.path = str(Path(self.dir) / "notify")
-        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-        self.sock.bind(self.path)
-        self.sock.settimeout(0.1)
-        self.got: list[tuple[float, list[str]]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._read, daemon=True)
-        self._thread.start()
-
-    def _read(self) -> None:
-        while not self._stop.is_set():
-            with contextlib.suppress(TimeoutError):
-                data = self.sock.recv(65536)
-                self.got.append((time.monotonic(), data.decode().split("\n")))
-
-    def times(self, field: str, start: float = 0.0, end: float = float("inf")) -> list[float]:
-        return [t for t, fs in list(self.got) if field in fs and start <= t < end]
-
-    def statuses(self) -> list[str]:
-        return [f[7:] for _, fs in list(self.got) for f in fs if f.startswith("STATUS=")]
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(2)
-        self.sock.close()
-        with contextlib.suppress(OSError):
-            os.unlink(self.path)
-            os.rmdir(self.dir)
 
 
 @pytest.fixture
