@@ -64,9 +64,11 @@ def test_sends_to_an_abstract_socket():
         n.close()
 
 
-@pytest.mark.parametrize("env", [{}, {"NOTIFY_SOCKET": ""}, {"NOTIFY_SOCKET": "@"}])
+@pytest.mark.parametrize("env", [{}, {"NOTIFY_SOCKET": ""}, {"NOTIFY_SOCKET": "@"},
+                                 {"NOTIFY_SOCKET": "run/notify"}])
 def test_without_a_socket_nothing_is_sent(env, monkeypatch):
-    """No NOTIFY_SOCKET (or an empty one): send is a no-op; no socket is even made."""
+    """No NOTIFY_SOCKET (or an empty or relative one, as sd_notify(3) refuses): send is a
+    no-op; no socket is even made."""
     made = []
     monkeypatch.setattr(notify.socket, "socket", lambda *a: made.append(a))
     n = notify.Notifier(env)

@@ -31,7 +31,10 @@ class Notifier:
         where = env.get("NOTIFY_SOCKET", "")
         # "@name" is Linux's abstract namespace: a leading NUL byte on the wire.
         self.address = "\0" + where[1:] if where.startswith("@") else where
-        self.enabled = len(where) > 1 or where.startswith("/")
+        # As sd_notify(3): an absolute path or an abstract name, else nothing is sent.
+        self.enabled = where.startswith("/") or (where.startswith("@") and len(where) > 1)
+        if where and not self.enabled:
+            log.warning("NOTIFY_SOCKET=%r is neither /path nor @name: not notifying", where)
         self.failures = 0
         self._sock: socket.socket | None = None
 
