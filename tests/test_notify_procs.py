@@ -18,7 +18,7 @@ from tests.helpers import NotifySocket, Procs, Watch, hub_endpoint, ready, start
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
 
-WATCHDOG_USEC = 400_000  # pings every 0.2 s
+WATCHDOG_USEC = 600_000  # pings every 0.3 s (systemd would kill after 0.6 s without one)
 SHIPPED_EARLIEST_KILL_S = 1.0  # WatchdogSec=2s minus a 1 s ping period
 
 
@@ -41,7 +41,7 @@ def test_run_ready_after_plant_watchdog_pings_stop_when_frozen(notify_socket):
         time.sleep(1.0)
         assert n.times("READY=1") == [], n.got
         assert any("r1 waiting for its plant" in s for s in n.statuses()), n.statuses()
-        assert n.times("EXTEND_TIMEOUT_USEC=800000"), n.got
+        assert n.times(f"EXTEND_TIMEOUT_USEC={2 * WATCHDOG_USEC}"), n.got
         t_sim = time.monotonic()
         p.start_sim()
         assert wait(lambda: n.times("READY=1"), 20), n.got
@@ -51,12 +51,12 @@ def test_run_ready_after_plant_watchdog_pings_stop_when_frozen(notify_socket):
 
         # The pings' rate: every WATCHDOG_USEC / 2.
         t0 = time.monotonic()
-        time.sleep(2.0)
+        time.sleep(3.0)
         pings = n.times("WATCHDOG=1", t0, time.monotonic())
         gaps = [b - a for a, b in itertools.pairwise(pings)]
         period = WATCHDOG_USEC / 2e6
         print(f"\nREADY {t_ready - t_sim:.2f} s after the sim started; {len(pings)} pings "
-              f"in 2 s, gap median {statistics.median(gaps) * 1e3:.0f} ms, "
+              f"in 3 s, gap median {statistics.median(gaps) * 1e3:.0f} ms, "
               f"max {max(gaps) * 1e3:.0f} ms")
         assert 0.8 * period < statistics.median(gaps) < 1.2 * period, gaps
         assert max(gaps) < 2 * period, gaps  # never a gap systemd would kill for
