@@ -11,6 +11,8 @@
 - `plant_link`: a `ZenohPlant` with its ports and task, as the runtime side of a plant
   (a `virgort sim` or a `virgort bridge`) sees it; `start_bridge` starts the mock
   firmware and a bridge; `firmware_events` reads the firmware's JSON event lines;
+- `NotifySocket`: the socket systemd would give a daemon (NOTIFY_SOCKET), recording
+  what it is told;
 - `closing_all`: a factory whose products are all closed at the end (the `procs`
   fixture in `conftest.py` is one).
 
@@ -25,8 +27,10 @@ import itertools
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import AsyncIterator, Callable, Iterator
@@ -46,6 +50,7 @@ from virgort.transport.zenoh_plant import ZenohPlant
 __all__ = [
     "RELAX",
     "ROOT",
+    "NotifySocket",
     "Procs",
     "Watch",
     "client_session",
@@ -196,6 +201,44 @@ class Watch:
         return None
 
 
+# --------------------------------------------------------------------------- systemd
+
+
+class NotifySocket:
+    """A bound AF_UNIX datagram socket and a thread recording (arrival, fields)."""
+
+    def __init__(self) -> None:
+        self.dir = tempfile.mkdtemp(prefix="vnotify", dir="/tmp")  # short: sun_path ≤ 108
+        self.path = str(Path(self.dir) / "notify")
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self.sock.bind(self.path)
+        self.sock.settimeout(0.1)
+        self.got: list[tuple[float, list[str]]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while not self._stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                data = self.sock.recv(65536)
+                self.got.append((time.monotonic(), data.decode().split("\n")))
+
+    def times(self, field: str, start: float = 0.0, end: float = float("inf")) -> list[float]:
+        return [t for t, fs in list(self.got) if field in fs and start <= t < end]
+
+    def statuses(self) -> list[str]:
+        return [f[7:] for _, fs in list(self.got) for f in fs if f.startswith("STATUS=")]
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2)
+        self.sock.close()
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+            os.rmdir(self.dir)
+
+
 # --------------------------------------------------------------------------- processes
 
 
@@ -203,18 +246,29 @@ class Procs:
     """sim and run processes sharing a private discovery endpoint on 127.0.0.1."""
 
     def __init__(self, robot: str = "r1", sim_args: list[str] | None = None,
-                 run_args: list[str] | None = None) -> None:
+                 run_args: list[str] | None = None, *, run_env: dict[str, str] | None = None,
+                 sim: bool = True, run: bool = True) -> None:
+        """`run_env`: added to the run process's environment only; `sim=False`: no sim
+        yet (the test starts it with `start_sim`); `run=False`: no runtime process (the
+        test runs one otherwise, e.g. under systemd)."""
         self.robot = robot
         self.port = free_tcp_port()
         self.common = ["--set", f'zenoh.discovery_endpoint="tcp/127.0.0.1:{self.port}"']
         self.procs: dict[str, subprocess.Popen] = {}
-        self.start("sim", ["sim", "--robot", robot, *(sim_args or [])])
-        self.start("run", ["run", "--robot", robot, *RELAX, *(run_args or [])])
+        self.sim_args = sim_args or []
+        if sim:
+            self.start_sim()
+        if run:
+            self.start("run", ["run", "--robot", robot, *RELAX, *(run_args or [])], run_env)
 
-    def start(self, name: str, argv: list[str]) -> None:
+    def start_sim(self) -> None:
+        self.start("sim", ["sim", "--robot", self.robot, *self.sim_args])
+
+    def start(self, name: str, argv: list[str], env: dict[str, str] | None = None) -> None:
         self.procs[name] = subprocess.Popen(
             [sys.executable, "-m", "virgort", *argv, *self.common],
-            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env=None if env is None else {**os.environ, **env})
 
     def cmd(self, *words: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
         return subprocess.run(
@@ -287,18 +341,23 @@ async def plant_link(hub: str, robot: str) -> AsyncIterator[tuple[ZenohPlant, Pl
             plant.close()
 
 
-def start_bridge(fw_args: list[str], hub: str, robot: str,
-                 *bridge_args: str) -> tuple[subprocess.Popen, subprocess.Popen]:
-    """The mock firmware on a pty and `virgort bridge` for it listening on `hub`."""
+def start_bridge(fw_args: list[str], hub: str, robot: str, *bridge_args: str,
+                 serial: Callable[[str], str] | None = None,
+                 env: dict[str, str] | None = None) -> tuple[subprocess.Popen, subprocess.Popen]:
+    """The mock firmware on a pty and `virgort bridge` for it listening on `hub`; the
+    bridge is given `serial(pty path)` as its port when `serial` is set, and `env` on
+    top of this environment."""
     fw = subprocess.Popen([sys.executable, "-m", "hil.mock_firmware", *fw_args],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert fw.stdout is not None
     path = fw.stdout.readline().strip()
     br = subprocess.Popen(
-        [sys.executable, "-m", "virgort", "bridge", "--robot", robot, "--serial", path,
+        [sys.executable, "-m", "virgort", "bridge", "--robot", robot, "--serial",
+         serial(path) if serial else path,
          "--listen", hub, "--no-multicast-scouting", "--set", "zenoh.connect=[]",
          *bridge_args],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=None if env is None else {**os.environ, **env})
     return fw, br
 
 
