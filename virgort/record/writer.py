@@ -49,8 +49,9 @@ def _quat_z(yaw: float) -> fm.Quaternion:
     return fm.Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
 
 
-def _finite(x: float | None) -> float | None:
-    return x if x is not None and math.isfinite(x) else None
+def _n(x: float | None) -> str:
+    """A number as JSON: `repr` (what json.dumps writes), null for None, NaN or ±inf."""
+    return repr(float(x)) if x is not None and math.isfinite(x) else "null"
 
 
 class Recording:
@@ -150,17 +151,25 @@ class Recording:
 
     # ---------------------------------------------------------------- wire streams
 
+    def _raw(self, robot: str, spec: ch.ChannelSpec, text: str, log_ns: int) -> None:
+        """A message already encoded as JSON (the 50–100 Hz streams: a dict through the
+        SDK's encoder cost 17 µs a message, this 3 µs plus the f-string)."""
+        self._channel(robot, spec).log(text.encode(), log_time=log_ns)
+        self.counts[spec.name] = self.counts.get(spec.name, 0) + 1
+
     def mag(self, robot: str, s: MagSample, log_ns: int) -> None:
-        self._json(robot, ch.MAG, {
-            "t": s.t, "seq": s.seq, "bx": s.bx, "by": s.by, "bz": s.bz,
-            "bx_ut": s.bx * T_TO_UT, "by_ut": s.by * T_TO_UT, "bz_ut": s.bz * T_TO_UT,
-            "yaw": s.yaw, "yaw_rate": s.yaw_rate}, log_ns)
+        self._raw(robot, ch.MAG, (
+            f'{{"t":{_n(s.t)},"seq":{s.seq},"bx":{_n(s.bx)},"by":{_n(s.by)},'
+            f'"bz":{_n(s.bz)},"bx_ut":{_n(s.bx * T_TO_UT)},"by_ut":{_n(s.by * T_TO_UT)},'
+            f'"bz_ut":{_n(s.bz * T_TO_UT)},"yaw":{_n(s.yaw)},"yaw_rate":{_n(s.yaw_rate)}}}'),
+            log_ns)
 
     def pose(self, robot: str, p: Pose, log_ns: int, *, frames: bool = True) -> None:
         """The pose (JSON), and with `frames` also as PoseInFrame and FrameTransform (a
         caller may thin those out: the 3D panel needs no 100 Hz, and they cost most)."""
-        self._json(robot, ch.POSE, {"t": p.t, "seq": p.seq, "x": p.x, "y": p.y,
-                                    "yaw": p.yaw, "v": p.v, "omega": p.omega}, log_ns)
+        self._raw(robot, ch.POSE, (
+            f'{{"t":{_n(p.t)},"seq":{p.seq},"x":{_n(p.x)},"y":{_n(p.y)},"yaw":{_n(p.yaw)},'
+            f'"v":{_n(p.v)},"omega":{_n(p.omega)}}}'), log_ns)
         if not frames:
             return
         ts = _ts(log_ns)
@@ -180,8 +189,9 @@ class Recording:
             "counters": dict(s.counters)}, log_ns)
 
     def wheels(self, robot: str, c: WheelCommand, log_ns: int) -> None:
-        self._json(robot, ch.WHEELS, {"t": c.t, "seq": c.seq, "left": c.left,
-                                      "right": c.right, "reason": c.reason}, log_ns)
+        self._raw(robot, ch.WHEELS, (
+            f'{{"t":{_n(c.t)},"seq":{c.seq},"left":{_n(c.left)},"right":{_n(c.right)},'
+            f'"reason":{json.dumps(c.reason)}}}'), log_ns)
 
     def runtime_status(self, robot: str, t: float, seq: int, body: Mapping[str, Any],
                        log_ns: int) -> None:
@@ -195,18 +205,19 @@ class Recording:
     # ---------------------------------------------------------------- runtime's view
 
     def detection(self, robot: str, d: Detection, v: float | None, log_ns: int) -> None:
-        self._json(robot, ch.DETECTION, {
-            "t": d.t, "seq": d.seq, "flagged": d.flagged, "alpha": d.alpha,
-            "alpha_deg": math.degrees(d.alpha), "magnitude": d.magnitude,
-            "magnitude_ut": d.magnitude * T_TO_UT, "distance": _finite(d.distance),
-            "v": v}, log_ns)
+        self._raw(robot, ch.DETECTION, (
+            f'{{"t":{_n(d.t)},"seq":{d.seq},"flagged":{"true" if d.flagged else "false"},'
+            f'"alpha":{_n(d.alpha)},"alpha_deg":{_n(math.degrees(d.alpha))},'
+            f'"magnitude":{_n(d.magnitude)},"magnitude_ut":{_n(d.magnitude * T_TO_UT)},'
+            f'"distance":{_n(d.distance)},"v":{_n(v)}}}'), log_ns)
 
     def wheel_target(self, robot: str, t: float, left: float, right: float,
                      max_decel: float, reason: str, log_ns: int) -> None:
-        self._json(robot, ch.WHEEL_TARGET, {
-            "t": t, "seq": self._next_seq(robot, ch.WHEEL_TARGET.name), "left": left,
-            "right": right, "max_decel": max_decel if math.isfinite(max_decel) else 1e9,
-            "reason": reason}, log_ns)
+        seq = self._next_seq(robot, ch.WHEEL_TARGET.name)
+        decel = max_decel if math.isfinite(max_decel) else 1e9
+        self._raw(robot, ch.WHEEL_TARGET, (
+            f'{{"t":{_n(t)},"seq":{seq},"left":{_n(left)},"right":{_n(right)},'
+            f'"max_decel":{_n(decel)},"reason":{json.dumps(reason)}}}'), log_ns)
 
     def transition(self, robot: str, wire: Mapping[str, Any], log_ns: int) -> None:
         """A protocol transition in its event wire form (`journal.TransitionEvent`)."""
