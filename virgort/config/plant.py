@@ -31,12 +31,6 @@ class SimConfig(Section):
     tumble_decel_mps2: float = Field(
         0.5, gt=0, description="Deceleration above the stability speed that tumbles it, m/s²."
     )
-    tumble_window_s: float = Field(
-        0.05, gt=0, le=1.0,
-        description="The deceleration that tumbles the ball is its speed lost over this "
-        "long, not within one physics step (a law at the step's resolution changed with "
-        "physics_hz and felt one late wheel command as a fall), s.",
-    )
     watchdog_s: float = Field(
         0.2, gt=0, le=2.0,
         description="Stop the wheels when no drive command came for this long, s.",

@@ -11,12 +11,8 @@ a `Tumble`. In order, a step applies:
    brake at `watchdog_decel_mps2` (a careful firmware does not tumble its own ball);
    below it the wheels stop as fast as the motors allow.
 3. **The tumble law** (the paper's stability threshold, as the plant models it): a ball
-   that was moving faster than `tumble_speed_mps` a window ago (`tumble_window_s`,
-   the speed then given by the caller) and has since lost speed faster than
-   `tumble_decel_mps2` on average falls over. It then lies still, wheels and all, for
-   good. (Judged per physics step instead, the law changed with the step: at 400 Hz the
-   0.15 m/s² braking ramp tumbled the ball, since each 1.5 mm/s command step lands
-   within one step; and one wheel command delivered late felt like a fall.)
+   moving faster than `tumble_speed_mps` that loses speed faster than
+   `tumble_decel_mps2` falls over. It then lies still, wheels and all, for good.
 4. **Pose integration.** Body speeds from the wheels (`control.kinematics.forward`), then
    the pose by the midpoint rule: heading at mid-step, yaw kept in [−π, π].
 
@@ -48,7 +44,6 @@ class BallParams:
     watchdog_decel_mps2: float
     tumble_speed_mps: float
     tumble_decel_mps2: float
-    tumble_window_s: float = 0.05
 
     @classmethod
     def from_config(cls, cfg: VirgoConfig) -> BallParams:
@@ -64,7 +59,6 @@ class BallParams:
             watchdog_decel_mps2=sim.watchdog_decel_mps2,
             tumble_speed_mps=sim.tumble_speed_mps,
             tumble_decel_mps2=sim.tumble_decel_mps2,
-            tumble_window_s=sim.tumble_window_s,
         )
 
 
@@ -107,12 +101,9 @@ class Tumble:
 
 
 def step_ball(
-    state: BallState, drive: Drive, dt: float, params: BallParams,
-    then: tuple[float, float] | None = None,
+    state: BallState, drive: Drive, dt: float, params: BallParams
 ) -> tuple[BallState, Tumble | None]:
-    """The ball `dt` seconds later (module docstring), and the tumble if it fell.
-    `then`: (|v| at the start of the tumble window, the time since then, s), the
-    window ending with this step; without it, this step alone (|v| now, `dt`)."""
+    """The ball `dt` seconds later (module docstring), and the tumble if it fell."""
     if state.tumbled:
         return state._replace(left=0.0, right=0.0, v=0.0, omega=0.0), None
     stale = params.watchdog and drive.age_s > params.watchdog_s
@@ -129,11 +120,10 @@ def step_ball(
     left = state.left + min(max(tl - state.left, -step), step)
     right = state.right + min(max(tr - state.right, -step), step)
     v, omega = forward(left, right, params.track_m)
-    speed_then, span = (abs(state.v), dt) if then is None else then
-    decel = (speed_then - abs(v)) / span
-    if decel > params.tumble_decel_mps2 and speed_then > params.tumble_speed_mps:
+    decel = (abs(state.v) - abs(v)) / dt
+    if decel > params.tumble_decel_mps2 and abs(state.v) > params.tumble_speed_mps:
         fallen = BallState(state.x, state.y, state.yaw, watchdog_stopped=stopped, tumbled=True)
-        return fallen, Tumble(speed_then, decel)
+        return fallen, Tumble(abs(state.v), decel)
     if v == 0.0 and omega == 0.0:
         return BallState(state.x, state.y, state.yaw, left, right, v, omega, stopped), None
     mid = state.yaw + 0.5 * omega * dt

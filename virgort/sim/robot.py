@@ -6,7 +6,6 @@ the ball's own physics is `virgort.sim.ball`, contacts are `virgort.sim.contacts
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 __all__ = ["SimRobot", "TumbleEvent"]
@@ -51,8 +50,6 @@ class SimRobot:
     min_clearance_m: float = math.inf
     path_length_m: float = 0.0
     trace: list[tuple[float, float, float, float, float]] = field(default_factory=list)
-    # |v| after each of the last physics steps, oldest first: the tumble window
-    speeds: deque[float] = field(default_factory=deque)
     mag_seq: int = 0
     pose_seq: int = 0
     status_seq: int = 0

@@ -79,7 +79,6 @@ class SimWorld:
         self.track = cfg.robot.track_m
         self.max_wheel = cfg.robot.max_wheel_speed_mps
         self.ball = BallParams.from_config(cfg)
-        self._window = max(1, round(self.ball.tumble_window_s / self.dt))  # physics steps
         self.robots: dict[str, SimRobot] = {}
         self._order: list[SimRobot] = []
         self._rngs: list[np.random.Generator] = []
@@ -202,17 +201,12 @@ class SimWorld:
     def _move(self, r: SimRobot, now: float, dt: float) -> None:
         """Step robot r's ball (`virgort.sim.ball.step_ball`) and record what changed."""
         was_stopped = r.watchdog_stopped
-        hist = r.speeds  # |v| after each of the last `_window` steps (the tumble window)
-        then = (hist[0], len(hist) * dt) if hist else None
         state, tumble = step_ball(
             BallState(r.x, r.y, r.yaw, r.left, r.right, r.v, r.omega, was_stopped,
                       r.tumble is not None),
             Drive(r.target_left, r.target_right, now - r.cmd_t, r.commands > 0),
-            dt, self.ball, then,
+            dt, self.ball,
         )
-        hist.append(abs(state.v))
-        if len(hist) > self._window:
-            hist.popleft()
         if state.watchdog_stopped != was_stopped:
             r.watchdog_stopped = state.watchdog_stopped
             r._status_dirty = True
