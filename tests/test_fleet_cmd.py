@@ -61,7 +61,12 @@ def test_an_alive_robot_that_does_not_answer_is_named(two: Procs) -> None:
     with p.session() as s:
         # r9 "has a runtime" (its token is alive) but no command server answers for it
         token = s.liveliness().declare_token(RobotKeys("r9").runtime_token("ghost"))
-        time.sleep(0.3)
+        # until another session sees it (under load the token takes a while to spread)
+        with p.session() as other:
+            deadline = time.monotonic() + 10
+            while "r9" not in client.live_runtimes(other, robot_chunk("r*")):
+                assert time.monotonic() < deadline, "the r9 token never became visible"
+                time.sleep(0.1)
         out = _cmd(p, "--robot", "r*", "--timeout", "2", "estop")
         token.undeclare()
     assert out.returncode == 1, out.stdout + out.stderr

@@ -60,6 +60,8 @@ def ask(session: zenoh.Session, chunk: str, verb: str, timeout_s: float
         for rid in retry:
             with_retry = client.call(session, rid, verb, timeout_s=left)
             replies[rid] = with_retry
+        # asked again after the replies: a fresh session may learn of a token late
+        alive |= client.live_runtimes(session, chunk, timeout_s=min(1.0, left))
         missing = sorted(alive - set(replies))
         if (replies and not missing) or time.monotonic() + 0.1 >= deadline:
             return replies, missing
