@@ -80,7 +80,8 @@ async def serve_robot(session: zenoh.Session, cfg: VirgoConfig, stop: asyncio.Ev
 
     async with contextlib.AsyncExitStack() as stack:  # closed in reverse: server, pub, plant
         plant = await stack.enter_async_context(
-            ZenohPlant(session, rid, on_link_change=on_link))
+            ZenohPlant(session, rid, on_link_change=on_link,
+                       max_unacked_s=cfg.safety.link_max_age_s))
         clock = MonotonicClock()
         runtime = Runtime(cfg, plant, clock)
         runtimes.append(runtime)

@@ -141,6 +141,11 @@ class SafetyConfig(Section):
     target_max_age_s: float = Field(
         1.0, gt=0, le=MAX_AGE_S, description="Commander's target, s."
     )
+    link_max_age_s: float = Field(
+        0.25, gt=0, le=2.0,
+        description="A wheel command the plant over Zenoh has not acknowledged for this "
+        "long makes the link stale (a slow or one-way link), s.",
+    )
     startup_grace_s: float = Field(
         2.0, ge=0, le=MAX_AGE_S,
         description="Time allowed for first inputs after start (an age like the others), s.",

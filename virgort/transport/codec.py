@@ -150,16 +150,27 @@ def decode_mag(payload: bytes | str) -> MagSample:
                      _float(d, "yaw"), _float(d, "yaw_rate", 0.0))
 
 
-def encode_pose(p: Pose) -> bytes:
-    return dumps({"t": p.t, "seq": p.seq, "x": p.x, "y": p.y, "yaw": p.yaw,
-                  "v": p.v, "omega": p.omega})
+def encode_pose(p: Pose, ack: int | None = None) -> bytes:
+    """`ack`: the seq of the newest wheel command the plant has received (see
+    `virgort.transport.acks`); left out when there is none."""
+    d: dict[str, Any] = {"t": p.t, "seq": p.seq, "x": p.x, "y": p.y, "yaw": p.yaw,
+                         "v": p.v, "omega": p.omega}
+    if ack is not None:
+        d["ack"] = ack
+    return dumps(d)
 
 
 def decode_pose(payload: bytes | str) -> Pose:
+    return decode_pose_ack(payload)[0]
+
+
+def decode_pose_ack(payload: bytes | str) -> tuple[Pose, int | None]:
+    """A pose and the wheel command seq it acknowledges (None: it carries none)."""
     d = _obj(loads(payload))
     t, seq = _head(d)
-    return Pose(t, seq, _float(d, "x"), _float(d, "y"), _float(d, "yaw"),
+    pose = Pose(t, seq, _float(d, "x"), _float(d, "y"), _float(d, "yaw"),
                 _float(d, "v", 0.0), _float(d, "omega", 0.0))
+    return pose, (_int(d, "ack") if "ack" in d else None)
 
 
 def encode_wheels(c: WheelCommand) -> bytes:

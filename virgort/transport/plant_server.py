@@ -40,6 +40,7 @@ class PlantServer:
             "published": 0, "runtime_alive_changes": 0,
         }
         self.runtime_alive = False
+        self._ack: int | None = None  # the newest wheel command's seq, echoed in poses
         self._runtime_cb: list[Callable[[bool], None]] = []
         try:
             # Sensor streams: newest wins, never queue stale samples behind a slow link.
@@ -64,7 +65,7 @@ class PlantServer:
         self._put(self._pub_mag, codec.encode_mag(m))
 
     def publish_pose(self, p: Pose) -> None:
-        self._put(self._pub_pose, codec.encode_pose(p))
+        self._put(self._pub_pose, codec.encode_pose(p, self._ack))
 
     def publish_status(self, s: PlantStatus) -> None:
         self._put(self._pub_status, codec.encode_plant_status(s))
@@ -110,6 +111,7 @@ class PlantServer:
             log.debug("bad wheel command dropped: %s", exc)
             return
         self.counters["wheels_received"] += 1
+        self._ack = cmd.seq  # a plain store: atomic; the publishing thread reads it
         with self._lock:
             callbacks = list(self._callbacks)
         for cb in callbacks:

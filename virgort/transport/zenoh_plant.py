@@ -14,15 +14,17 @@ import asyncio
 import contextlib
 import logging
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
 import zenoh
 
 from virgort.errors import TransportError
-from virgort.messages import WheelCommand
+from virgort.messages import Pose, WheelCommand
 from virgort.runtime.plant import PlantPorts
 from virgort.transport import codec
+from virgort.transport.acks import CommandAcks
 from virgort.transport.keys import RobotKeys, token_owner
 
 log = logging.getLogger(__name__)
@@ -32,7 +34,8 @@ class ZenohPlant:
     """A robot behind Zenoh, seen through the `Plant` interface."""
 
     def __init__(self, session: zenoh.Session, robot_id: str,
-                 on_link_change: Callable[[bool], None] | None = None):
+                 on_link_change: Callable[[bool], None] | None = None,
+                 max_unacked_s: float | None = None):
         self.keys = RobotKeys(robot_id)
         self._session = session
         self._plant_alive = False
@@ -41,6 +44,9 @@ class ZenohPlant:
         self._runtimes: set[str] = set()  # owners of live alive/runtime tokens, ours excluded
         self._on_link_change = on_link_change
         self._loop: asyncio.AbstractEventLoop | None = None
+        # With a maximum age, a wheel command the plant has not acknowledged for longer
+        # makes the link count as down (`stale:link`): see `virgort.transport.acks`.
+        self.acks = None if max_unacked_s is None else CommandAcks(max_unacked_s)
         self.counters: dict[str, int] = {
             "mag": 0, "pose": 0, "status": 0, "bad_payload": 0, "dropped": 0,
             "wheels_sent": 0, "link_changes": 0,
@@ -58,7 +64,7 @@ class ZenohPlant:
             raise TransportError(f"zenoh plant {robot_id}: {exc}") from exc
 
     def link_ok(self) -> bool:
-        return self._plant_alive
+        return self._plant_alive and (self.acks is None or self.acks.ok(time.monotonic()))
 
     def conflicts(self) -> tuple[str, ...]:
         """"runtime" while another runtime's token for this robot is alive, "plant"
@@ -90,6 +96,14 @@ class ZenohPlant:
         except zenoh.ZError as exc:
             raise TransportError(f"wheel command not sent: {exc}") from exc
         self.counters["wheels_sent"] += 1
+        if self.acks is not None:
+            self.acks.sent(cmd.seq, time.monotonic())
+
+    def _decode_pose(self, payload: bytes) -> Pose:
+        pose, ack = codec.decode_pose_ack(payload)
+        if ack is not None and self.acks is not None:
+            self.acks.acked(ack)
+        return pose
 
     async def run(self, ports: PlantPorts) -> None:
         loop = asyncio.get_running_loop()
@@ -126,7 +140,7 @@ class ZenohPlant:
             # they are only posted: ~110 fewer loop wake-ups a second.
             subs.append(self._session.declare_subscriber(
                 self.keys.pose,
-                deliver("pose", ports.pose.post_threadsafe, codec.decode_pose, wake=False)))
+                deliver("pose", ports.pose.post_threadsafe, self._decode_pose, wake=False)))
             subs.append(self._session.declare_subscriber(
                 self.keys.plant_status,
                 deliver("status", ports.status.post_threadsafe, codec.decode_plant_status,
