@@ -67,7 +67,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # Process start-up on a busy 2-core machine can starve the others for ~100 ms; the
 # runtime's input ages are relaxed so such a hiccup does not cause a safe stop.
 RELAX = ["--set", "safety.sensor_max_age_s=0.3", "--set", "safety.pose_max_age_s=0.3",
-         "--set", "safety.wheels_max_age_s=0.3"]
+         "--set", "safety.wheels_max_age_s=0.3", "--set", "safety.link_max_age_s=0.3"]
 
 T = TypeVar("T")
 
