@@ -71,8 +71,11 @@ class Net:
                                   "--connect", connect, *args])
 
     def run(self, connect: str, *args: str) -> subprocess.Popen[str]:
+        # The input ages relaxed for a busy machine, but the link's age is under test:
+        # it keeps the shipped limit.
         return self.start("run", ["run", "--robot", self.robot, "--mode", "client",
-                                  "--connect", connect, *RELAX, *args])
+                                  "--connect", connect, *RELAX,
+                                  "--set", "safety.link_max_age_s=0.25", *args])
 
     def kill(self, name: str) -> None:
         p = self.procs[name]

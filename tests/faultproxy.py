@@ -98,7 +98,7 @@ class _Pipe:
             delay = at - time.monotonic()
             if delay > 0:
                 await asyncio.sleep(delay)
-            await self.proxy._passing.wait()  # the black hole holds here
+            await self.proxy._passing[self.direction].wait()  # a black hole holds here
             if not data:
                 with contextlib.suppress(OSError):
                     self.writer.write_eof()
@@ -133,7 +133,7 @@ class FaultProxy:
         self._pumps: set[asyncio.Task[None]] = set()
         self._writers: set[asyncio.StreamWriter] = set()
         self._server: asyncio.Server | None = None
-        self._passing = asyncio.Event()
+        self._passing = {"up": asyncio.Event(), "down": asyncio.Event()}
 
     @property
     def endpoint(self) -> str:
@@ -158,7 +158,8 @@ class FaultProxy:
         self._loop.close()
 
     async def _start(self) -> None:
-        self._passing.set()
+        for ev in self._passing.values():
+            ev.set()
         self._server = await asyncio.start_server(self._serve, "127.0.0.1", self.port)
         self.port = self._server.sockets[0].getsockname()[1]
 
@@ -192,9 +193,12 @@ class FaultProxy:
         with self._lock:
             return self._faults[direction]
 
-    def black_hole(self, on: bool = True) -> None:
-        """Stop (True) or let pass (False) every byte, connections kept open."""
-        self._loop.call_soon_threadsafe(self._passing.clear if on else self._passing.set)
+    def black_hole(self, on: bool = True, direction: Direction = "both") -> None:
+        """Stop (True) or let pass (False) every byte going `direction`, connections
+        kept open."""
+        for d in ("up", "down") if direction == "both" else (direction,):
+            ev = self._passing[d]
+            self._loop.call_soon_threadsafe(ev.clear if on else ev.set)
 
     def reset(self) -> None:
         """Close every connection now with an RST; held and queued bytes are lost.

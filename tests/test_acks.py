@@ -25,18 +25,32 @@ def test_a_plant_that_never_acknowledges_is_not_judged():
 ])
 def test_age_is_the_oldest_unacknowledged_command(sent, acked, now, age):
     a = CommandAcks(0.25)
-    a.acked(10_000)  # the plant echoes (something not ours)
+    a.acked(10_000, 0.0)  # the plant echoes (something not ours)
     for seq, t in sent:
         a.sent(seq, t)
     for seq in acked:
-        a.acked(seq)
+        a.acked(seq, 0.05)
     assert a.age(now) == pytest.approx(age)
     assert a.ok(now) is (age <= 0.25)
 
 
+def test_a_slow_round_trip_stays_stale_between_acknowledgements():
+    a = CommandAcks(0.25)
+    a.sent(1, 0.0)
+    a.sent(2, 0.05)
+    a.acked(1, 0.3)  # 300 ms round trip
+    assert a.age(0.31) == pytest.approx(0.26) and not a.ok(0.31)
+    a.sent(3, 0.31)
+    a.acked(2, 0.32)
+    assert a.age(0.33) == pytest.approx(0.02)  # nothing old on its way...
+    assert not a.ok(0.33)  # ...but the link is still that slow
+    a.acked(3, 0.33)  # a fast one: fine again
+    assert a.ok(0.34)
+
+
 def test_only_the_newest_are_kept():
     a = CommandAcks(0.25, keep=3)
-    a.acked(0)
+    a.acked(0, 0.0)
     for seq in range(1, 6):
         a.sent(seq, float(seq))
     assert a.age(6.0) == pytest.approx(3.0)  # 3, 4, 5 kept

@@ -13,6 +13,7 @@ from collections.abc import Iterator
 import pytest
 
 from tests.faultproxy import FaultProxy, LinkFaults
+from tests.helpers import wait
 
 
 @contextlib.contextmanager
@@ -138,6 +139,20 @@ def test_black_hole_passes_nothing_then_releases_what_it_held(proxy):
         proxy.black_hole(False)
         s.settimeout(2)
         assert recv_exactly(s, 4) == b"held"
+
+
+def test_a_one_way_black_hole(proxy):
+    with connect(proxy) as s:
+        proxy.black_hole(True, "down")
+        s.sendall(b"up")
+        assert wait(lambda: proxy.stats.bytes_up == 2, 2)  # reached the echo server
+        s.settimeout(0.3)
+        with pytest.raises(TimeoutError):
+            s.recv(2)  # ...but its echo is held
+        assert proxy.stats.bytes_down == 0
+        proxy.black_hole(False, "down")
+        s.settimeout(2)
+        assert recv_exactly(s, 2) == b"up"
 
 
 def test_black_hole_holds_a_new_connection_too(proxy):

@@ -163,6 +163,7 @@ def test_a_150ms_link_holds_the_robot_in_stale_link_and_recovers(net, proxy_to):
     t_still = t0 + stopped + 0.05
     st = n.status()
     assert st["hold"] == "safe_stop:stale:link" and st["link_ok"] is False, st
+    assert not events_of(w, "recovered", t0)  # held all along
     assert not no_motion_between(w, t_still, time.monotonic())
     px.set()
     t_clear = time.monotonic()

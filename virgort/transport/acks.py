@@ -24,6 +24,7 @@ class CommandAcks:
         self._lock = threading.Lock()
         self._unacked: OrderedDict[int, float] = OrderedDict()  # seq -> sent at, in order
         self._echoing = False  # has the plant ever acknowledged (it knows how)
+        self.round_trip: float | None = None  # of the newest command acknowledged, s
 
     def sent(self, seq: int, at: float) -> None:
         with self._lock:
@@ -31,13 +32,15 @@ class CommandAcks:
             if len(self._unacked) > self._keep:
                 self._unacked.popitem(last=False)
 
-    def acked(self, seq: int) -> None:
-        """The plant has every command up to `seq`. A seq this side never sent (the
-        echo of another runtime's or an earlier run's command) acknowledges nothing."""
+    def acked(self, seq: int, now: float) -> None:
+        """The plant has every command up to `seq` (seen at `now`). A seq this side never
+        sent (the echo of another runtime's or an earlier run's command) acknowledges
+        nothing."""
         with self._lock:
             self._echoing = True
             if seq not in self._unacked:
                 return
+            self.round_trip = now - self._unacked[seq]
             while self._unacked:
                 first = next(iter(self._unacked))
                 if first > seq:
@@ -52,4 +55,8 @@ class CommandAcks:
             return now - next(iter(self._unacked.values()))
 
     def ok(self, now: float) -> bool:
-        return self.age(now) <= self.max_age_s
+        """Neither a command on its way nor the last round trip longer than the maximum
+        age (the round trip keeps a steadily slow link stale between acknowledgements,
+        when the oldest command on its way may be younger than the limit)."""
+        rtt = self.round_trip
+        return self.age(now) <= self.max_age_s and (rtt is None or rtt <= self.max_age_s)

@@ -102,7 +102,7 @@ class ZenohPlant:
     def _decode_pose(self, payload: bytes) -> Pose:
         pose, ack = codec.decode_pose_ack(payload)
         if ack is not None and self.acks is not None:
-            self.acks.acked(ack)
+            self.acks.acked(ack, time.monotonic())
         return pose
 
     async def run(self, ports: PlantPorts) -> None:
