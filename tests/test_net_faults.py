@@ -349,3 +349,32 @@ def test_paper_scenario_over_a_50ms_link(net, proxy_to):
     px = proxy_to(rport)
     w = up(n, px.endpoint, ("--scenario", str(PAPER)), ("--scenario", str(PAPER)))
     paper_delay(n, px, w, 0.050, 0.010)
+
+
+def test_a_short_black_hole_releases_no_motion(net, proxy_to):
+    """0.6 s of black hole, under the 1 s lease: the links survive and what the proxy
+    held is delivered late, the runtime's commands of before its stale stop among it.
+    The plant still does not move again before the runtime's `recovered`."""
+    n = net()
+    rport = free_tcp_port()
+    n.router("router", rport)
+    n.hub = ep(rport)
+    px = proxy_to(rport)
+    w = up(n, px.endpoint)
+    goto(n, w)
+    time.sleep(1.0)
+    t_hole = time.monotonic()
+    px.black_hole(True)
+    time.sleep(0.6)
+    px.black_hole(False)
+    t_open = time.monotonic()
+    assert wait(lambda: events_of(w, "recovered", t_hole), 8), n.log("run")[-2000:]
+    t_rec = events_of(w, "recovered", t_hole)[0]["t_s"]
+    late = [(round(t - t_open, 3), c.reason, round(c.left, 3)) for t, c in w.wheels
+            if t_open <= t < t_rec and not c.is_stop]
+    moving = no_motion_between(w, t_open + 0.05, t_rec)
+    wd = w.watchdog_stop_after(t_hole)
+    print(f"\nblack hole 0.6 s: watchdog {wd}; {len(late)} moving commands delivered late "
+          f"after the hole: {late[:6]}; poses moving before recovered: {moving[:6]}")
+    assert not moving, moving
+    assert wait(w.moving, 5)
