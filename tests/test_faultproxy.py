@@ -15,6 +15,8 @@ import pytest
 from tests.faultproxy import FaultProxy, LinkFaults
 from tests.helpers import wait
 
+pytestmark = pytest.mark.faults
+
 
 @contextlib.contextmanager
 def echo_server() -> Iterator[int]:
@@ -179,8 +181,8 @@ def test_reset_closes_every_connection_and_new_ones_work(proxy):
         proxy.black_hole(False)
         for s in (a, b):
             s.settimeout(2)
-            with contextlib.suppress(ConnectionResetError):
-                assert s.recv(16) == b""  # reset or closed: never the held bytes
+            with pytest.raises(ConnectionResetError):  # an RST: never the held bytes
+                s.recv(16)
     assert proxy.stats.open == 0
     with connect(proxy) as c:
         assert round_trip(c) < 0.05
