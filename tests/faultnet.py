@@ -27,7 +27,7 @@ from tests.helpers import RELAX, ROOT, Watch, wait
 from virgort.config import ZenohConfig
 from virgort.transport import client
 from virgort.transport.keys import RobotKeys
-from virgort.transport.session import free_tcp_port, open_session
+from virgort.transport.session import open_session
 
 PAPER = ROOT / "config" / "scenarios" / "paper_right.toml"
 
@@ -44,6 +44,7 @@ class Net:
         self.procs: dict[str, subprocess.Popen[str]] = {}
         self._dir = Path(tempfile.mkdtemp(prefix="faultnet-"))
         self.hub = ""  # where `cmd`, `session()` and `ready()` connect
+        self._kept: list[zenoh.Session] = []  # sessions of `observer()`, closed last
 
     def start(self, name: str, argv: list[str]) -> subprocess.Popen[str]:
         out = (self._dir / f"{name}.log").open("a")
@@ -91,6 +92,12 @@ class Net:
     def session(self) -> zenoh.Session:
         return open_session(ZenohConfig(mode="client", connect=(self.hub,)))
 
+    def observer(self) -> Observer:
+        """An `Observer` on a session to `hub` that lives until `close()`."""
+        s = self.session()
+        self._kept.append(s)
+        return Observer(s, self.robot)
+
     def status(self) -> dict[str, Any]:
         with self.session() as s:
             return client.data_or_raise(client.call(s, self.robot, "status", timeout_s=3.0))
@@ -103,6 +110,9 @@ class Net:
                     p.kill()
             with contextlib.suppress(Exception):
                 p.wait(5)
+        for s in self._kept:
+            with contextlib.suppress(Exception):
+                s.close()
 
 
 class Observer(Watch):
@@ -111,7 +121,6 @@ class Observer(Watch):
     def __init__(self, session: zenoh.Session, robot: str) -> None:
         super().__init__(session, robot)
         self.runtime: list[tuple[float, dict[str, Any]]] = []
-        self.mag_t: list[tuple[float, float]] = []  # (arrival, the sim's stamp)
         k = RobotKeys(robot)
         self._subs.append(session.declare_subscriber(k.runtime_status, lambda s: (
             self.runtime.append((time.monotonic(), json.loads(s.payload.to_bytes()))))))
@@ -120,5 +129,12 @@ class Observer(Watch):
         return [st for t, st in self.runtime if t >= t0]
 
 
-def free_port() -> int:
-    return free_tcp_port()
+def log_times(text: str, needle: str) -> list[float]:
+    """Wall-clock times (time.time()) of the log lines containing `needle` (logging's
+    default `asctime`, local time, ms)."""
+    out = []
+    for line in text.splitlines():
+        if needle in line and len(line) > 23 and line[4] == "-" and line[19] == ",":
+            t = time.mktime(time.strptime(line[:19], "%Y-%m-%d %H:%M:%S"))
+            out.append(t + int(line[20:23]) / 1000)
+    return out

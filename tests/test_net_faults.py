@@ -17,7 +17,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from tests.faultnet import PAPER, Net, Observer, ep
+from tests.faultnet import PAPER, Net, Observer, ep, log_times
 from tests.faultproxy import FaultProxy
 from tests.helpers import closing_all, ready, wait
 from virgort.transport.session import free_tcp_port
@@ -48,27 +48,10 @@ def up(n: Net, run_via: str, sim_args: tuple[str, ...] = (),
     observer on `n.hub`, and the runtime ready for a goto."""
     n.sim(n.hub, *sim_args)
     n.run(run_via, *run_args)
-    s = n.session()
-    n.procs["observer"] = _SessionProc(s)  # closed with the rest
-    w = Observer(s, n.robot)
+    w = n.observer()
     assert wait(lambda: any(a for _, a in w.runtime_alive), 20), n.log("run")
     ready(n, timeout=20)
     return w
-
-
-class _SessionProc:
-    """A session closed by `Net.close()` as if it were a process."""
-
-    def __init__(self, s: object) -> None:
-        self.s = s
-        self.pid = -1
-
-    def poll(self) -> int:
-        self.s.close()  # type: ignore[attr-defined]
-        return 0
-
-    def wait(self, timeout: float | None = None) -> int:
-        return 0
 
 
 def goto(n: Net, w: Observer, x: str = "0.6", y: str = "0.0") -> None:
@@ -299,9 +282,7 @@ def two_routers(n: Net, proxy_to: type[FaultProxy]) -> tuple[Observer, int, int,
     n.hub = ep(op_port)
     n.sim(ep(robot_port))
     n.run(ep(robot_port))
-    s = n.session()
-    n.procs["observer"] = _SessionProc(s)
-    w = Observer(s, n.robot)
+    w = n.observer()
     assert wait(lambda: any(a for _, a in w.runtime_alive), 20), n.log("run")
     ready(n, timeout=20)
     return w, robot_port, op_port, px.endpoint
@@ -349,6 +330,34 @@ def test_paper_scenario_over_a_50ms_link(net, proxy_to):
     px = proxy_to(rport)
     w = up(n, px.endpoint, ("--scenario", str(PAPER)), ("--scenario", str(PAPER)))
     paper_delay(n, px, w, 0.050, 0.010)
+
+
+def test_commands_lost_one_way_are_seen_before_the_lease(net, proxy_to):
+    """Only the runtime's way to the router is cut (samples still come): its commands go
+    unacknowledged, so the runtime stops for `stale:link` within the link's age (0.25 s),
+    well before Zenoh's 1 s lease would tell; the plant's watchdog has the wheels."""
+    n = net()
+    rport = free_tcp_port()
+    n.router("router", rport)
+    n.hub = ep(rport)
+    px = proxy_to(rport)
+    w = up(n, px.endpoint)
+    goto(n, w)
+    time.sleep(1.0)
+    t_wall, t_hole = time.time(), time.monotonic()
+    px.black_hole(True, "up")
+    time.sleep(1.5)
+    px.black_hole(False, "up")
+    assert wait(lambda: events_of(w, "recovered", t_hole), 8), n.log("run")[-2000:]
+    stops = [t - t_wall for t in log_times(n.log("run"), "safe stop: stale:link")
+             if t >= t_wall - 0.002]
+    wd = w.watchdog_stop_after(t_hole)
+    assert stops, n.log("run")[-2000:]
+    assert wd is not None and wd <= WATCHDOG_S + 0.04, wd
+    print(f"\nup-only black hole 1.5 s: the runtime's stale:link stop "
+          f"{stops[0] * 1e3:.0f} ms after the cut (link age 250 ms; lease 1000 ms), plant "
+          f"watchdog {wd * 1e3:.0f} ms")
+    assert stops[0] < 0.5, stops
 
 
 def test_a_short_black_hole_releases_no_motion(net, proxy_to):
