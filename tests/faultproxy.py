@@ -84,7 +84,8 @@ class _Pipe:
     def _release_at(self, n: int) -> float:
         f = self.proxy.faults(self.direction)
         now = time.monotonic()
-        at = now + f.delay_s + (random.uniform(-f.jitter_s, f.jitter_s) if f.jitter_s else 0.0)
+        at = now + f.delay_s + (self.proxy.rng.uniform(-f.jitter_s, f.jitter_s) if f.jitter_s
+                                        else 0.0)
         at = max(at, self.last_release)  # never overtake the chunk before
         if f.rate_bps is not None:
             at = max(at, self.link_free)
@@ -123,7 +124,7 @@ class FaultProxy:
         self.target_port = target_port
         self.port = port
         self.stats = ProxyStats()
-        random.seed(seed)
+        self.rng = random.Random(seed)  # the jitter's own stream: no global state
         self._lock = threading.Lock()
         self._faults = {"up": LinkFaults(), "down": LinkFaults()}
         self._loop = asyncio.new_event_loop()
