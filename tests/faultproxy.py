@@ -84,9 +84,8 @@ class _Pipe:
     def _release_at(self, n: int) -> float:
         f = self.proxy.faults(self.direction)
         now = time.monotonic()
-        at = now + f.delay_s + (self.proxy.rng.uniform(-f.jitter_s, f.jitter_s) if f.jitter_s
-                                        else 0.0)
-        at = max(at, self.last_release)  # never overtake the chunk before
+        jitter = self.proxy.rng.uniform(-f.jitter_s, f.jitter_s) if f.jitter_s else 0.0
+        at = max(now + f.delay_s + jitter, self.last_release)  # never overtake the one before
         if f.rate_bps is not None:
             at = max(at, self.link_free)
             self.link_free = at + n / f.rate_bps
