@@ -183,11 +183,12 @@ def live_view(session: zenoh.Session, robots: list[str], port: int | None, prog:
 
 
 async def _scenes(wire: WireRecorder, stop: asyncio.Event) -> None:
-    """The scene again every SCENE_EVERY_S, for a viewer that connected since."""
+    """The scene at once (its channel is advertised from its first message), then again
+    every SCENE_EVERY_S, for a viewer that connected since."""
     while not stop.is_set():
+        wire.scene()
         with contextlib.suppress(TimeoutError):
             await asyncio.wait_for(stop.wait(), SCENE_EVERY_S)
-        wire.scene()
 
 
 async def _record(rec: Recording, cfgs: list[VirgoConfig], zc: ZenohConfig,
