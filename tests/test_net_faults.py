@@ -140,6 +140,8 @@ def test_a_150ms_link_holds_the_robot_in_stale_link_and_recovers(net, proxy_to):
                             for st in w.runtime_since(t0)), 3), n.log("run")[-2000:]
     t_stale = next(t for t, st in w.runtime if t >= t0
                    and "stale:link" in (st.get("safe_stop") or ""))
+    # the stop travels the delayed link too: wait for the plant to stand (bounded)
+    assert wait(lambda: w.stopped_after(t0) is not None, 3), n.log("run")[-2000:]
     stopped = w.stopped_after(t0)
     assert stopped is not None and stopped < 1.5, stopped
     time.sleep(2.0)
