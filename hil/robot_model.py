@@ -108,7 +108,7 @@ def make_robot(cfg: VirgoConfig, scenario: str | Path | None, seed: int | None =
         cfg = with_overrides(cfg, {"sim": {"seed": seed}})
     if scenario is None:
         wcfg = world_config(cfg)
-        world = SimWorld(wcfg)
+        world = SimWorld(wcfg, keep_trace=False)  # a firmware runs for days: no trace
         rid = robot_id or cfg.robot_id
         world.add_robot(rid, 0.0, 0.0, 0.0)
         return cfg, WorldRobot(world, rid)
@@ -120,7 +120,7 @@ def make_robot(cfg: VirgoConfig, scenario: str | Path | None, seed: int | None =
     cfg = sc.config(cfg)
     if seed is not None:  # the command line wins over the file's [sim] seed
         cfg = with_overrides(cfg, {"sim": {"seed": seed}})
-    world = sc.build_world(world_config(cfg))
+    world = sc.build_world(world_config(cfg), keep_trace=False)
     ids = [p.id for p in sc.plans(cfg.robot_id)]
     if robot_id is not None and robot_id not in ids:
         raise ScenarioError(f"no robot {robot_id!r} (robots: {', '.join(ids)})",

@@ -329,3 +329,26 @@ def test_same_seed_same_samples_other_seed_differs():
     a, b, c = run_trace(11), run_trace(11), run_trace(12)
     assert a == b
     assert len(a) == len(c) and a != c
+
+
+def test_the_real_time_plants_keep_no_trace() -> None:
+    """`virgort sim` and the mock firmware run for days: their worlds keep no trace (it
+    grew by ~290 KiB a minute in the soak, bench/soak.py); a scenario's world keeps one."""
+    from hil.robot_model import make_robot
+    from virgort.cli.sim import build_world
+
+    _, world = build_world(VirgoConfig(), ["r1"], None)
+    _, scen_world = build_world(VirgoConfig(), ["r1"], "config/scenarios/paper_right.toml")
+    for w in (world, scen_world):
+        w.start(0.0)
+        w.command("r1", 0.03, 0.03, now=0.0)
+        w.advance_to(5.0)
+        assert w.robots["r1"].trace == []
+    for scenario in (None, "config/scenarios/paper_right.toml"):
+        _, model = make_robot(VirgoConfig(), scenario)
+        assert model.world.keep_trace is False
+    kept = SimWorld(VirgoConfig())
+    kept.add_robot("r1", 0.0, 0.0, 0.0)
+    kept.start(0.0)
+    kept.advance_to(1.0)
+    assert len(kept.robots["r1"].trace) >= 19

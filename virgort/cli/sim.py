@@ -53,13 +53,13 @@ def build_world(cfg: VirgoConfig, robots: list[str] | None,
         if robots:  # ... even over the scenario's own [set] robot_id
             cfg = with_overrides(cfg, {"robot_id": robots[0]})
         refuse_duplicates(list(robots or []))
-        world = sc.build_world(cfg)
+        world = sc.build_world(cfg, keep_trace=False)  # runs for days: no trace
         extra = [r for r in robots or [] if r not in world.robots]
         for i, rid in enumerate(extra):
             world.add_robot(rid, 0.0, -0.15 * (i + 1), 0.0)
         return cfg, world
     refuse_duplicates(list(robots or []))
-    world = SimWorld(cfg)
+    world = SimWorld(cfg, keep_trace=False)
     for i, rid in enumerate(robots or [cfg.robot_id]):
         # Side by side, 15 cm apart: far enough not to touch, near enough to sense.
         world.add_robot(rid, 0.0, 0.15 * i, 0.0)

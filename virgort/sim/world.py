@@ -67,9 +67,12 @@ class SimWorld:
 
     def __init__(
         self, cfg: VirgoConfig, obstacles: Iterable[Obstacle] = (), seed: int | None = None,
-        *, start: float = 0.0, field_model: FieldModel | None = None,
+        *, start: float = 0.0, field_model: FieldModel | None = None, keep_trace: bool = True,
     ) -> None:
         self.cfg = cfg
+        # Each robot's (t, x, y, yaw, v) trace, for a scenario's report and plots; a
+        # plant that runs for days (`virgort sim`, the mock firmware) keeps none.
+        self.keep_trace = keep_trace
         self.obstacles: list[Obstacle] = list(obstacles)
         self.seed = cfg.sim.seed if seed is None else seed
         self.field = field_model if field_model is not None else make_field_model(cfg)
@@ -182,7 +185,7 @@ class SimWorld:
             self._move(r, now, dt)
         self._collide()
         due, period = self._due, self._period
-        if now >= due["trace"] - 1e-9:
+        if self.keep_trace and now >= due["trace"] - 1e-9:
             for r in self._order:
                 if not r.parked:
                     r.trace.append((now, r.x, r.y, r.yaw, r.v))
