@@ -141,18 +141,26 @@ def soak(minutes: float, mission_every_s: float = 6.0) -> dict[str, Any]:
 
 def summarize(rows: list[dict[str, Any]], calls: dict[str, int],
               gaps: dict[tuple[str, str], int], out: Path) -> dict[str, Any]:
-    warm = [r for r in rows if r["minute"] >= WARM_UP_MIN]
-    growth = {}
-    if len(warm) >= 2:
+    def growth_from(start_min: float) -> dict[str, float]:
+        """RSS growth per process, MiB per hour, from `start_min` to the end."""
+        warm = [r for r in rows if r["minute"] >= start_min]
+        if len(warm) < 2:
+            return {}
         hours = (warm[-1]["minute"] - warm[0]["minute"]) / 60.0
-        for name in warm[0]["rss_kib"]:
-            growth[name] = (warm[-1]["rss_kib"][name] - warm[0]["rss_kib"][name]) / 1024 / hours
+        return {name: (warm[-1]["rss_kib"][name] - warm[0]["rss_kib"][name]) / 1024 / hours
+                for name in warm[0]["rss_kib"]}
+
+    growth = growth_from(WARM_UP_MIN)
+    # The runtime's bounded logs (512 events) fill in about a quarter of an hour at a
+    # mission every 6 s: the second half shows what grows once they are full.
+    half = growth_from(rows[-1]["minute"] / 2.0) if rows else {}
     first = [r["drivetrain_window_p99_ms"] for r in rows[:5]]
     last = [r["drivetrain_window_p99_ms"] for r in rows[-5:]]
     ratio = (statistics.median(last) / statistics.median(first)) if first and last else None
     return {
         "minutes": rows[-1]["minute"] if rows else 0, "rows": rows,
-        "rss_growth_mib_per_hour": growth, "calls": calls,
+        "rss_growth_mib_per_hour": growth, "rss_growth_second_half_mib_per_hour": half,
+        "calls": calls,
         "lost_by_seq": {f"{r}/{n}": v for (r, n), v in gaps.items()},
         "missions": {"reached": rows[-1]["reached"] if rows else 0,
                      "failed": rows[-1]["failed"] if rows else 0},
