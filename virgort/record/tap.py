@@ -26,6 +26,7 @@ from virgort.record import scene
 from virgort.record.writer import Recording
 from virgort.runtime.journal import DetectionRecord
 from virgort.runtime.plant import Plant, PlantPorts
+from virgort.transport.codec import jsonable
 
 if TYPE_CHECKING:
     from virgort.config import DetectorConfig
@@ -38,17 +39,6 @@ STATUS_HZ = 2.0  # runtime status and loop statistics, per second of the runtime
 # The pose as PoseInFrame and FrameTransform (for the 3D panel) at most this often, by
 # the pose's own clock; the JSON pose keeps every sample. (They were half the cost.)
 FRAME_PERIOD_S = 0.04
-
-
-def jsonable(obj: Any) -> Any:
-    """`obj` with every non-finite float as None and tuples as lists (strict JSON)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    return obj
 
 
 class _TappedDetector(Detector):
