@@ -76,16 +76,26 @@ def call(session: zenoh.Session, robot_id: str, verb: str, body: Any = None, *,
          timeout_s: float = 3.0, raw: bytes | None = None) -> dict:
     """Send `verb` with `body` (JSON-encoded) or `raw` bytes; the parsed reply dict.
 
-    Raises CommandError("internal") if no reply comes (no robot, or access denied)."""
+    An empty answer that comes back at once means the query reached no one: on a
+    session opened moments ago the routes are still forming, so it is asked again
+    (every 50 ms) until `timeout_s`. An empty answer after the full wait is not retried
+    (it may have been delivered). Raises CommandError("internal") if no reply comes
+    (no robot, or access denied)."""
     key = RobotKeys(robot_id).cmd(verb)
     payload = raw if raw is not None else _payload(body)
     t0 = time.monotonic()
-    replies = query_raw(session, key, payload, timeout_s)
-    if not replies:
-        waited = time.monotonic() - t0
-        raise CommandError("internal", f"no reply from {key} after {waited:.1f} s "
-                           "(runtime not running, or access denied)")
-    return parse_reply(replies[0])
+    deadline = t0 + timeout_s
+    while True:
+        asked = time.monotonic()
+        left = deadline - asked
+        replies = query_raw(session, key, payload, max(0.05, left))
+        if replies:
+            return parse_reply(replies[0])
+        now = time.monotonic()
+        if now - asked >= 0.5 * left or now + 0.05 >= deadline:
+            raise CommandError("internal", f"no reply from {key} after {now - t0:.1f} s "
+                               "(runtime not running, or access denied)")
+        time.sleep(0.05)
 
 
 def data_or_raise(reply: dict) -> Any:
