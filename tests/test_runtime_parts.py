@@ -34,10 +34,12 @@ EVENTS: list[tuple[jr.Event, dict[str, Any]]] = [
     (jr.ConfigChanged(4.0, {"detector.threshold_ut": 3.0}),
      {"t_s": 4.0, "type": "config", "changes": {"detector.threshold_ut": 3.0}}),
     (jr.MissionStarted(5.0, 7, 3), {"t_s": 5.0, "type": "mission", "id": 7, "waypoints": 3}),
-    (jr.MissionFailed(6.0, "tumbled"), {"t_s": 6.0, "type": "mission_failed",
-                                        "reason": "tumbled"}),
-    (jr.MissionReached(7.0, 2), {"t_s": 7.0, "type": "mission_reached", "index": 2}),
-    (jr.WaypointReached(8.0, 0), {"t_s": 8.0, "type": "waypoint_reached", "index": 0}),
+    (jr.MissionFailed(6.0, 7, "tumbled"), {"t_s": 6.0, "type": "mission_failed",
+                                           "mission": 7, "reason": "tumbled"}),
+    (jr.MissionReached(7.0, 7, 2), {"t_s": 7.0, "type": "mission_reached", "mission": 7,
+                                    "index": 2}),
+    (jr.WaypointReached(8.0, 7, 0), {"t_s": 8.0, "type": "waypoint_reached", "mission": 7,
+                                     "index": 0}),
     (jr.SafeStopped(9.0, "stale:pose", None),
      {"t_s": 9.0, "type": "safe_stop", "reason": "stale:pose", "was": None}),
     (jr.Recovered(10.0, "stale:pose"), {"t_s": 10.0, "type": "recovered",
@@ -82,9 +84,9 @@ def test_journal_logs_are_bounded_and_turning_fills_in_p_i() -> None:
     j.add_listener(lambda e: (_ for _ in ()).throw(RuntimeError("bad listener")))
     j.add_listener(got.append)
     for i in range(jr.EVENT_LOG + 5):
-        j.emit(jr.WaypointReached(float(i), i))
+        j.emit(jr.WaypointReached(float(i), 1, i))
     assert len(j.events) == jr.EVENT_LOG
-    assert j.events[0] == jr.WaypointReached(5.0, 5)
+    assert j.events[0] == jr.WaypointReached(5.0, 1, 5)
     assert len(got) == jr.EVENT_LOG + 5
     j.avoidance(jr.AvoidanceRecord(1.0, 0.1, "cw", 0.05, True, 0.0, 0.0))
     turning = av.Transition(2.0, av.Mode.STOPPED, av.Mode.TURNING, "settled",

@@ -20,6 +20,9 @@ from virgort.messages import Detection, Pose
 
 log = logging.getLogger("virgort.runtime")
 
+# The `type` listeners see for a `DetectionRecord` (published among the events; it is
+# logged apart from them, so it is no `EventType`).
+DETECTION = "detection"
 EVENT_LOG = 512
 # Bounded: a daemon runs for days (a scenario's handful all fit).
 RECORD_LOG = 1000
@@ -106,6 +109,7 @@ class MissionStarted(_Event):
 class MissionFailed(_Event):
     kind: ClassVar[EventType] = EventType.MISSION_FAILED
     t: float
+    mission: int  # the id of the mission that ended (a waiter tells its own from these)
     reason: str
 
 
@@ -113,6 +117,7 @@ class MissionFailed(_Event):
 class MissionReached(_Event):
     kind: ClassVar[EventType] = EventType.MISSION_REACHED
     t: float
+    mission: int
     index: int
 
 
@@ -120,6 +125,7 @@ class MissionReached(_Event):
 class WaypointReached(_Event):
     kind: ClassVar[EventType] = EventType.WAYPOINT_REACHED
     t: float
+    mission: int
     index: int
 
 
@@ -243,9 +249,10 @@ class Journal:
     def emit(self, event: Event) -> None:
         """Log `event` and hand its wire form to every listener."""
         self.events.append(event)
-        if not self._listeners:
-            return
-        wire = event.as_dict()
+        if self._listeners:
+            self._tell(event.as_dict())
+
+    def _tell(self, wire: dict[str, Any]) -> None:
         for fn in self._listeners:
             try:
                 fn(wire)
@@ -253,7 +260,10 @@ class Journal:
                 log.exception("event listener failed")
 
     def detection(self, record: DetectionRecord) -> None:
+        """Log a rising obstacle flag; listeners get it as a `detection` event too."""
         self.detections.append(record)
+        if self._listeners:
+            self._tell({"type": DETECTION, **record.as_dict()})
 
     def avoidance(self, record: AvoidanceRecord) -> None:
         self.avoidances.append(record)

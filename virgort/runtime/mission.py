@@ -74,13 +74,13 @@ def advance(
         return state, ()
     if tumbled:
         return (MissionState(state.points, state.id, state.index, MissionOutcome.FAILED),
-                (jr.MissionFailed(t, "tumbled"),))
+                (jr.MissionFailed(t, state.id, "tumbled"),))
     if mode is Mode.DONE and state.index == state.final_index:
         return (MissionState(state.points, state.id, state.index, MissionOutcome.REACHED),
-                (jr.MissionReached(t, state.index),))
+                (jr.MissionReached(t, state.id, state.index),))
     if pose is not None and state.index < state.final_index and mode is Mode.TRACKING:
         x, y = state.points[state.index]
         if math.hypot(pose.x - x, pose.y - y) <= zone:
             return (MissionState(state.points, state.id, state.index + 1, state.outcome),
-                    (jr.WaypointReached(t, state.index),))
+                    (jr.WaypointReached(t, state.id, state.index),))
     return state, ()

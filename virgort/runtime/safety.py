@@ -15,13 +15,15 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, replace
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
-from virgort.config import VirgoConfig
 from virgort.errors import CommandError
 from virgort.messages import Pose
 from virgort.runtime import journal as jr
 from virgort.runtime.channels import Stamped
+
+if TYPE_CHECKING:  # (a type only: the client reads `HoldKind` without the config model)
+    from virgort.config import VirgoConfig
 
 # A pose farther than the robot can move since the last one (a restarted or a second
 # simulator, a relocalised robot) is not a pose to steer by: margin on top of the motion.
