@@ -1,0 +1,445 @@
+"""`Robot`: one robot's runtime seen from a script — an `await`-able action per command
+verb, an async generator per telemetry stream, and `wait` for a mission's end.
+
+A `Robot` keeps two subscriptions for its whole life (events and status), so that the
+end of a mission is known the moment the runtime publishes it, whoever waits for it and
+whenever; every stream a script opens is one more subscriber, undeclared when the stream
+closes (a ``break`` out of ``async for``, or `contextlib.aclosing`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import time
+from collections.abc import AsyncIterator, Callable, Iterable, Mapping
+from typing import Any, TypeVar
+
+import zenoh
+
+from virgort.client import bridge, wire
+from virgort.client.errors import (
+    Busy,
+    ClientClosed,
+    NoReply,
+    ProtocolError,
+    RemoteError,
+    WaitTimeout,
+    remote_error,
+)
+from virgort.client.missions import MissionTracker
+from virgort.client.wire import MissionResult, RuntimeEvent, event_type
+from virgort.errors import TransportError
+from virgort.messages import MagSample, Pose
+from virgort.runtime import journal as jr
+from virgort.runtime.status import RuntimeStatus
+from virgort.transport import codec
+from virgort.transport.keys import RobotKeys
+
+log = logging.getLogger("virgort.client")
+
+T = TypeVar("T")
+
+BUSY_FIRST_S = 0.01  # back-off of a stop refused as `busy`: doubled each time up to
+BUSY_MAX_S = 0.2
+AVOIDANCE = frozenset({jr.EventType.TRANSITION.value, jr.DETECTION})
+MISSION = frozenset({jr.EventType.MISSION.value, jr.EventType.MISSION_REACHED.value,
+                     jr.EventType.MISSION_FAILED.value, jr.EventType.WAYPOINT_REACHED.value})
+SAFETY = frozenset({jr.EventType.ESTOP.value, jr.EventType.STOP.value,
+                    jr.EventType.RESUME.value, jr.EventType.RESET.value,
+                    jr.EventType.SAFE_STOP.value, jr.EventType.RECOVERED.value, "plant_link"})
+
+
+def _record(raw: bytes) -> dict[str, Any]:
+    return codec.decode_record(raw)
+
+
+class Robot:
+    """One robot's runtime, reached over a Zenoh session.
+
+    Make one with `virgort.client.connect` (or `Fleet`); it is closed with the
+    connection. Every method is a coroutine or an async generator to be used on the loop
+    that opened it.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+        An open session (not closed by the robot).
+    robot_id : str
+        The robot's id (``[A-Za-z0-9_-]``, 1–32 characters).
+    reply_timeout : float
+        Default time to wait for a command's reply, s.
+    """
+
+    def __init__(self, session: zenoh.Session, robot_id: str, *,
+                 reply_timeout: float = 3.0) -> None:
+        self.keys = RobotKeys(robot_id)
+        self.robot_id = robot_id
+        self.reply_timeout = reply_timeout
+        self._session = session
+        self._missions = MissionTracker()
+        self._stats: dict[str, bridge.StreamStats] = {}
+        self._feeds: set[bridge.Feed] = set()
+        self._subs: list[Any] = []
+        self._closed = False
+
+    async def start(self) -> None:
+        """Declare the two subscriptions that `wait` reads (called by `connect`)."""
+        self._subs = [bridge.subscribe(self._session, self.keys.events, self._on_event),
+                      bridge.subscribe(self._session, self.keys.runtime_status,
+                                       self._on_status)]
+
+    def _on_event(self, _key: str, raw: bytes) -> None:
+        try:
+            self._missions.event(wire.event_of(codec.decode_event(raw)))
+        except (TransportError, ProtocolError) as exc:
+            log.debug("%s: event not understood: %s", self.robot_id, exc)
+
+    def _on_status(self, _key: str, raw: bytes) -> None:
+        try:
+            self._missions.status(wire.status_of(_record(raw)).mission)
+        except (TransportError, ProtocolError) as exc:
+            log.debug("%s: status not understood: %s", self.robot_id, exc)
+
+    async def close(self) -> None:
+        """Undeclare every subscription; open streams end, waits raise `ClientClosed`."""
+        if self._closed:
+            return
+        self._closed = True
+        for sub in self._subs:
+            bridge.undeclare(sub)
+        for feed in list(self._feeds):
+            feed.close()
+        self._missions.fail_all(ClientClosed(f"{self.robot_id}: connection closed"))
+
+    # ------------------------------------------------------------------ commands
+
+    async def call(self, verb: str, body: Mapping[str, Any] | None = None, *,
+                   raw: bytes | None = None, timeout: float | None = None) -> dict[str, Any]:
+        """Send one command and return its reply as sent, ``{"ok": ..., ...}``.
+
+        Parameters
+        ----------
+        verb : str
+            The command verb (any well-formed one: unknown verbs get an error reply).
+        body : Mapping, optional
+            The request, JSON-encoded.
+        raw : bytes, optional
+            The payload as bytes instead of `body`.
+        timeout : float, optional
+            Time to wait for a reply, s (default `reply_timeout`).
+
+        Returns
+        -------
+        dict
+            The reply: ``{"ok": true, "data": ...}`` or ``{"ok": false, "error": {...}}``.
+
+        Raises
+        ------
+        NoReply
+            If no reply came in time.
+        ProtocolError
+            If the reply is not a command reply.
+        """
+        if self._closed:
+            raise ClientClosed(f"{self.robot_id}: connection closed")
+        timeout = self.reply_timeout if timeout is None else timeout
+        payload = raw if raw is not None else (
+            None if body is None else json.dumps(body, separators=(",", ":")).encode())
+        got = await bridge.ask(self._session, self.keys.cmd(verb), payload, timeout)
+        if got is None:
+            raise NoReply(self.robot_id, verb, timeout)
+        try:
+            reply = json.loads(got.decode("utf-8"))
+        except (UnicodeDecodeError, ValueError) as exc:
+            raise ProtocolError(f"{self.robot_id} {verb}: reply is not JSON") from exc
+        if not isinstance(reply, dict) or not isinstance(reply.get("ok"), bool):
+            raise ProtocolError(f"{self.robot_id} {verb}: reply has no boolean 'ok'")
+        return reply
+
+    async def _command(self, verb: str, body: Mapping[str, Any] | None = None, *,
+                       timeout: float | None = None, retry_busy: bool = False) -> Any:
+        """The reply's `data`; the `RemoteError` leaf for an error reply. `retry_busy`:
+        a `busy` refusal is asked again with back-off until the timeout."""
+        timeout = self.reply_timeout if timeout is None else timeout
+        deadline = time.monotonic() + timeout
+        delay = BUSY_FIRST_S
+        while True:
+            left = max(0.0, deadline - time.monotonic())
+            reply = await self.call(verb, body, timeout=left)
+            if reply["ok"]:
+                return reply.get("data")
+            err = reply.get("error") or {}
+            exc = remote_error(str(err.get("code", "internal")), str(err.get("message", "")),
+                               field=err.get("field"), robot=self.robot_id, verb=verb)
+            if not (retry_busy and isinstance(exc, Busy)
+                    and time.monotonic() + delay < deadline):
+                raise exc
+            await asyncio.sleep(delay)
+            delay = min(2 * delay, BUSY_MAX_S)
+
+    def _mission_id(self, data: Any, verb: str) -> int:
+        mission = data.get("mission") if isinstance(data, dict) else None
+        if not isinstance(mission, int) or isinstance(mission, bool):
+            raise ProtocolError(f"{self.robot_id} {verb}: reply carries no mission id")
+        self._missions.started(mission)
+        return mission
+
+    async def goto(self, x_m: float, y_m: float, *, timeout: float | None = None) -> int:
+        """Start a one-waypoint mission to (`x_m`, `y_m`), world frame, m.
+
+        Returns
+        -------
+        int
+            The new mission's id (give it to `wait`).
+
+        Raises
+        ------
+        Estopped, Held, BadRequest, RemoteError
+            If the runtime refuses it (the leaf names the code).
+        NoReply
+            If no reply came in time.
+        """
+        data = await self._command("goto", {"x_m": x_m, "y_m": y_m}, timeout=timeout)
+        return self._mission_id(data, "goto")
+
+    async def waypoints(self, points: Iterable[tuple[float, float]], *,
+                        timeout: float | None = None) -> int:
+        """Replace the mission with `points`, (x, y) pairs in m, visited in order.
+
+        Returns
+        -------
+        int
+            The new mission's id.
+
+        Raises
+        ------
+        Estopped, Held, BadRequest, RemoteError
+            If the runtime refuses it.
+        NoReply
+            If no reply came in time.
+        """
+        body = {"points": [{"x_m": x, "y_m": y} for x, y in points]}
+        return self._mission_id(await self._command("waypoints", body, timeout=timeout),
+                                "waypoints")
+
+    async def stop(self, *, timeout: float | None = None) -> None:
+        """Pause: the robot brakes and holds until `resume` or a new mission. A `busy`
+        refusal is retried with back-off until `timeout`."""
+        await self._command("stop", timeout=timeout, retry_busy=True)
+
+    async def resume(self, *, timeout: float | None = None) -> None:
+        """Lift a pause (after `stop` or `reset`); refused while the robot is held."""
+        await self._command("resume", timeout=timeout)
+
+    async def estop(self, *, timeout: float | None = None) -> None:
+        """Latch the emergency stop: the wheels go to zero at once. A `busy` refusal is
+        retried with back-off until `timeout`; `reset` clears the latch."""
+        await self._command("estop", timeout=timeout, retry_busy=True)
+
+    async def reset(self, *, timeout: float | None = None) -> None:
+        """Clear the e-stop latch and a latched safe stop; the robot stays paused."""
+        await self._command("reset", timeout=timeout)
+
+    async def status(self, *, timeout: float | None = None) -> RuntimeStatus:
+        """The runtime's status now (the ``status`` command).
+
+        Returns
+        -------
+        RuntimeStatus
+            The runtime's own status record (`virgort.runtime.status`).
+        """
+        st = wire.status_of(await self._command("status", timeout=timeout) or {})
+        self._missions.status(st.mission)
+        return st
+
+    async def get_params(self, *, timeout: float | None = None) -> dict[str, Any]:
+        """The parameters that may be changed at run time, by dotted name (SI, or the
+        unit the name says)."""
+        return dict(await self._command("config", timeout=timeout) or {})
+
+    async def set_params(self, changes: Mapping[str, Any], *,
+                         timeout: float | None = None) -> dict[str, Any]:
+        """Change run-time parameters (all or none: a bad one raises `BadRequest` naming
+        it in `field`).
+
+        Returns
+        -------
+        dict
+            Every run-time parameter after the change.
+        """
+        if not changes:
+            return await self.get_params(timeout=timeout)
+        return dict(await self._command("config", {"set": dict(changes)}, timeout=timeout)
+                    or {})
+
+    # ------------------------------------------------------------------ waiting
+
+    async def wait(self, mission: int, *, timeout: float | None = None) -> MissionResult:
+        """Until `mission` ends: reached, failed, or cancelled by a newer mission.
+
+        Resolved by the runtime's event for that id (or a status publication showing
+        it), never by another mission's. A mission that ended before the call is
+        answered from what this connection saw, and one status query catches a mission
+        that ended before the connection was made.
+
+        Parameters
+        ----------
+        mission : int
+            The id `goto` or `waypoints` returned.
+        timeout : float, optional
+            At most this long, s (default: no limit).
+
+        Returns
+        -------
+        MissionResult
+            How it ended.
+
+        Raises
+        ------
+        WaitTimeout
+            If it had not ended within `timeout`.
+        ClientClosed
+            If the connection closed first.
+        """
+        if self._closed:
+            raise ClientClosed(f"{self.robot_id}: connection closed")
+        fut = self._missions.waiter(mission)
+        check = None if fut.done() else asyncio.create_task(
+            self._check_once(), name=f"client:{self.robot_id}:wait-check")
+        try:
+            async with asyncio.timeout(timeout):
+                return await fut
+        except TimeoutError:
+            raise WaitTimeout(self.robot_id, mission, timeout or 0.0) from None
+        finally:
+            self._missions.forget(mission, fut)
+            if check is not None:
+                check.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await check
+
+    async def _check_once(self) -> None:
+        """Ask the status once (a mission that ended before anything was seen)."""
+        try:
+            await self.status()
+        except (RemoteError, NoReply, ProtocolError, ClientClosed) as exc:
+            log.debug("%s: status check for wait failed: %s", self.robot_id, exc)
+
+    # ------------------------------------------------------------------ streams
+
+    def statistics(self) -> dict[str, dict[str, int]]:
+        """Per stream kind (``pose``, ``status``, ...): received, dropped, undecodable,
+        open."""
+        return {k: s.as_dict() for k, s in self._stats.items()}
+
+    async def _stream(self, name: str, key: str, queue: int,
+                      decode: Callable[[str, bytes], T | None]) -> AsyncIterator[T]:
+        """Each decoded sample of `key` (None from `decode`: skipped), through a feed of
+        `queue`; the subscriber lives as long as the generator."""
+        if self._closed:
+            raise ClientClosed(f"{self.robot_id}: connection closed")
+        stats = self._stats.setdefault(name, bridge.StreamStats())
+        feed = bridge.Feed(queue, stats)
+        sub = bridge.subscribe(self._session, key, feed.push)
+        self._feeds.add(feed)
+        stats.open += 1
+        try:
+            while True:
+                try:
+                    k, raw = await feed.get()
+                except ClientClosed:
+                    return
+                try:
+                    item = decode(k, raw)
+                except (TransportError, ProtocolError):
+                    stats.undecodable += 1
+                    continue
+                if item is not None:
+                    yield item
+        finally:
+            stats.open -= 1
+            self._feeds.discard(feed)
+            bridge.undeclare(sub)
+
+    def poses(self, *, queue: int = 1) -> AsyncIterator[Pose]:
+        """The robot's pose as the plant publishes it (latest value by default: a slow
+        reader gets the newest, the rest are counted as dropped).
+
+        Parameters
+        ----------
+        queue : int
+            Samples kept for a slow reader (1: the latest only).
+
+        Yields
+        ------
+        Pose
+            World frame, m and rad (`virgort.messages.Pose`).
+        """
+        return self._stream("pose", self.keys.pose, queue,
+                            lambda _k, raw: codec.decode_pose(raw))
+
+    def mag(self, *, queue: int = 1) -> AsyncIterator[MagSample]:
+        """Magnetometer samples as the plant publishes them (body frame, T).
+
+        Yields
+        ------
+        MagSample
+            `virgort.messages.MagSample`.
+        """
+        return self._stream("mag", self.keys.mag, queue,
+                            lambda _k, raw: codec.decode_mag(raw))
+
+    def statuses(self, *, queue: int = 1) -> AsyncIterator[RuntimeStatus]:
+        """The runtime's status publications (``commands.status_hz``, 5 Hz by default):
+        subscriptions only, so a read-only identity may use it.
+
+        Yields
+        ------
+        RuntimeStatus
+            The runtime's own status record.
+        """
+        return self._stream("status", self.keys.runtime_status, queue,
+                            lambda _k, raw: wire.status_of(_record(raw)))
+
+    def events(self, types: Iterable[str] | None = None, *,
+               queue: int = 256) -> AsyncIterator[RuntimeEvent]:
+        """The runtime's events as it publishes them, oldest first.
+
+        Parameters
+        ----------
+        types : iterable of str, optional
+            Only these wire types (e.g. `AVOIDANCE`, `MISSION`, `SAFETY`, or names such
+            as ``"estop"``); default every event.
+        queue : int
+            Events kept for a slow reader; beyond it the oldest are dropped (counted).
+
+        Yields
+        ------
+        RuntimeEvent
+            A `virgort.runtime.journal` record, a `DetectionRecord`, a `PlantLink` or an
+            `UnknownEvent`.
+        """
+        wanted = None if types is None else frozenset(types)
+
+        def decode(_k: str, raw: bytes) -> RuntimeEvent | None:
+            ev = wire.event_of(codec.decode_event(raw))
+            return ev if wanted is None or event_type(ev) in wanted else None
+
+        return self._stream("events", self.keys.events, queue, decode)
+
+    def detections(self, *, queue: int = 256) -> AsyncIterator[jr.DetectionRecord]:
+        """Each obstacle the runtime's detector flags (a rising flag), as logged.
+
+        Yields
+        ------
+        DetectionRecord
+            Approach angle (rad), |ΔB| (T), distance (m) and the pose then.
+        """
+        def decode(_k: str, raw: bytes) -> jr.DetectionRecord | None:
+            ev = wire.event_of(codec.decode_event(raw))
+            return ev if isinstance(ev, jr.DetectionRecord) else None
+
+        return self._stream("detections", self.keys.events, queue, decode)
