@@ -81,17 +81,28 @@ def test_wait_is_for_its_own_mission_not_one_sent_a_moment_before(robot_procs: P
     itself is reached (not on A's replacement, nor on a status that still shows A)."""
     async def body(r: vc.Robot) -> None:
         pose = await _fresh(r)
-        a = await r.goto(pose.x, pose.y)  # would be reached in ~0.2 s
-        b = await r.goto(pose.x + 0.03, pose.y)  # ~1 s of driving
-        assert b == a + 1
-        t0 = time.monotonic()
-        got_b = await r.wait(b, timeout=30)
-        took = time.monotonic() - t0
-        st = await r.status()
-        assert got_b == vc.MissionResult(b, vc.Ending.REACHED), got_b
-        assert st.mission.id == b and st.mission.state is MissionOutcome.REACHED, st.mission
-        assert took > 0.3, took  # B drove; it was not A's end that answered
-        assert await r.wait(a, timeout=1) == vc.MissionResult(a, vc.Ending.CANCELLED, by=b)
+        async with vc.connect("r1", connect=f"tcp/127.0.0.1:{robot_procs.port}") as w:
+            # A watcher that learns of both missions only from the runtime's events
+            # (its waits start before either goto is sent).
+            await w.status(timeout=10)
+            first = (await w.status()).mission.id + 1
+            watch_a = asyncio.create_task(w.wait(first, timeout=30))
+            watch_b = asyncio.create_task(w.wait(first + 1, timeout=30))
+            await asyncio.sleep(0.05)
+            a = await r.goto(pose.x, pose.y)  # would be reached in ~0.2 s
+            b = await r.goto(pose.x + 0.03, pose.y)  # ~1 s of driving
+            assert (a, b) == (first, first + 1)
+            t0 = time.monotonic()
+            got_b = await r.wait(b, timeout=30)
+            took = time.monotonic() - t0
+            st = await r.status()
+            assert got_b == vc.MissionResult(b, vc.Ending.REACHED), got_b
+            assert st.mission.id == b and st.mission.state is MissionOutcome.REACHED, st
+            assert took > 0.3, took  # B drove; it was not A's end that answered
+            cancelled = vc.MissionResult(a, vc.Ending.CANCELLED, by=b)
+            assert await r.wait(a, timeout=1) == cancelled
+            assert await watch_a == cancelled
+            assert await watch_b == got_b
         # A reached, then B at once: a status published while A was the mission (still
         # "reached" for A) may arrive after B started; it must not answer for B.
         a = await _here(r)
