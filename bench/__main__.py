@@ -24,6 +24,7 @@ DOC = ROOT / "docs" / "performance.md"
 
 def _sections() -> dict[str, Callable[[bool], dict[str, Any]]]:
     from bench import (
+        client_wait,
         codecs,
         estop_flood,
         loops,
@@ -44,6 +45,7 @@ def _sections() -> dict[str, Callable[[bool], dict[str, Any]]]:
         "fleet": loops.fleet,
         "serial": serial_bench.run,
         "recording": recording.run,
+        "client_wait": client_wait.run,
     }
 
 
@@ -132,6 +134,15 @@ def table(res: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
         rows.append(("estops answered ok / tries (flood replies busy / sent)",
                      f"{ef['ok']} / {ef['tries']}",
                      f"{fl['replies'].get('busy', 0)} / {fl['sent']}", "", ""))
+    cw = res.get("client_wait")
+    if cw:
+        e, b = cw["event_to_wait"], cw["bare_hand_over"]
+        for q in ("p50", "p99", "max"):
+            rows.append((f"mission end event → `Robot.wait` returns {q} ({cw['missions']} "
+                         "missions), ms", _f(e[f"{q}_ms"]),
+                         f"{_f(b[f'{q}_ms'])} (bare callback → loop hand-over)",
+                         _ratio(e[f"{q}_ms"], b[f"{q}_ms"]),
+                         f"≤ {_f(cw['goal_p99_ms'], 0)} ms" if q == "p99" else ""))
     sim = res.get("simulation")
     if sim:
         for name, v in sim.items():

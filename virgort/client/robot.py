@@ -85,6 +85,11 @@ class Robot:
         self._subs: list[Any] = []
         self._closed = False
 
+    @property
+    def session(self) -> zenoh.Session:
+        """The Zenoh session this robot is reached over (for a script's own keys)."""
+        return self._session
+
     async def start(self) -> None:
         """Declare the two subscriptions that `wait` reads (called by `connect`)."""
         self._subs = [bridge.subscribe(self._session, self.keys.events, self._on_event),
