@@ -63,6 +63,7 @@ async def _measure(hub: str, robot: str, missions: int) -> dict[str, Any]:
             loop.call_soon_threadsafe(on_loop, ev["mission"], t)
 
     lags: list[float] = []
+    held = 0
     async with vc.connect(robot, connect=hub, reply_timeout=15.0) as r:
         sub = r.session.declare_subscriber(RobotKeys(robot).events, on_event)
         try:
@@ -75,10 +76,17 @@ async def _measure(hub: str, robot: str, missions: int) -> dict[str, Any]:
                     raise BenchError(f"{robot} never ready: hold {st.hold}")
                 await asyncio.sleep(0.1)
             await asyncio.sleep(0.3)  # the subscribers reach the runtime
-            for _ in range(missions):
+            while len(lags) < missions:
+                if held > missions:
+                    raise BenchError(f"{robot} held {held} times")
                 pose = (await r.status()).pose
                 assert pose is not None
-                mission = await r.goto(pose.x, pose.y)
+                try:
+                    mission = await r.goto(pose.x, pose.y)
+                except vc.Held:  # a load spike on a shared machine: not what is timed
+                    held += 1
+                    await asyncio.sleep(0.2)
+                    continue
                 result = await r.wait(mission, timeout=30)
                 returned = time.monotonic()
                 if not result.reached:
@@ -91,7 +99,7 @@ async def _measure(hub: str, robot: str, missions: int) -> dict[str, Any]:
                 lags.append(returned - arrived[mission])
         finally:
             sub.undeclare()
-    return {"lags_s": lags, "hop_s": [hop[m] for m in sorted(hop)]}
+    return {"lags_s": lags, "hop_s": [hop[m] for m in sorted(hop)], "held": held}
 
 
 def measure(missions: int, robot: str = "r1") -> dict[str, Any]:
@@ -99,13 +107,15 @@ def measure(missions: int, robot: str = "r1") -> dict[str, Any]:
         fleet.sim([robot]).wait_for("serving", 30)
         fleet.runtime(robot, "--set", "safety.sensor_max_age_s=0.3",
                       "--set", "safety.pose_max_age_s=0.3",
-                      "--set", "safety.wheels_max_age_s=0.3").wait_for("up", 30)
+                      "--set", "safety.wheels_max_age_s=0.3",
+                      "--set", "safety.link_max_age_s=0.3").wait_for("up", 30)
         return asyncio.run(_measure(fleet.hub, robot, missions))
 
 
 def summary(m: dict[str, Any]) -> dict[str, Any]:
     return {"missions": len(m["lags_s"]), "event_to_wait": _pct(m["lags_s"]),
-            "bare_hand_over": _pct(m["hop_s"]), "goal_p99_ms": GOAL_P99_S * 1e3}
+            "bare_hand_over": _pct(m["hop_s"]), "goal_p99_ms": GOAL_P99_S * 1e3,
+            "held_retries": m["held"]}
 
 
 def run(quick: bool) -> dict[str, Any]:

@@ -276,6 +276,7 @@ class Feed:
         self.closed = False
 
     def push(self, key: str, raw: bytes) -> None:
+        """Queue one sample (on the loop); the oldest goes if the queue is full."""
         if self.closed:
             return
         self._stats.received += 1
@@ -290,6 +291,7 @@ class Feed:
             self._waiter.set_result(None)
 
     def close(self) -> None:
+        """No more samples: a reader waiting in `get` is woken and told so."""
         self.closed = True
         self._wake()
 
