@@ -25,7 +25,8 @@ async def main(a: argparse.Namespace) -> None:
                 async for rid, st in statuses:
                     p = st.pose
                     pose = "no pose" if p is None else f"({p.x:+.3f}, {p.y:+.3f}) m"
-                    print(f"{rid}: {st.mode.value} mission {st.mission.id} {st.mission.state.value} {pose}")
+                    m = st.mission
+                    print(f"{rid}: {st.mode.value} mission {m.id} {m.state.value} {pose}")
                     if st.running:
                         heard[rid] = heard.get(rid, 0) + 1
                     if set(heard) == set(robots):
