@@ -13,10 +13,10 @@ import pytest
 
 import virgort.client as vc
 from tests.helpers import ROOT
-from virgort.client import bridge, errors, fleet, missions, robot, wire
+from virgort.client import bridge, errors, fleet, missions, robot, streams, wire
 
 DOC = (ROOT / "docs" / "client.md").read_text()
-MODULES = (vc, bridge, errors, fleet, missions, robot, wire)
+MODULES = (vc, bridge, errors, fleet, missions, robot, streams, wire)
 SECTIONS = ("Parameters", "Returns", "Yields", "Raises", "Attributes")
 GOOGLE = re.compile(r"^\s*(Args|Arguments|Returns|Raises|Yields|Attributes):\s*$", re.M)
 
@@ -26,10 +26,15 @@ def _in_backticks(name: str) -> bool:
 
 
 def _public_members(cls: type) -> Iterator[tuple[str, Any]]:
-    for name, member in vars(cls).items():
-        if not name.startswith("_") and (inspect.isfunction(member)
-                                         or isinstance(member, property)):
-            yield name, member
+    """Its public methods and properties, inherited ones included."""
+    seen: set[str] = set()
+    for klass in cls.__mro__[:-1]:
+        for name, member in vars(klass).items():
+            if name.startswith("_") or name in seen:
+                continue
+            if inspect.isfunction(member) or isinstance(member, property):
+                seen.add(name)
+                yield name, member
 
 
 def _documented() -> Iterator[tuple[str, Any]]:

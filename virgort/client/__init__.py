@@ -42,7 +42,8 @@ from virgort.client.errors import (
     WaitTimeout,
 )
 from virgort.client.fleet import Fleet
-from virgort.client.robot import AVOIDANCE, MISSION, SAFETY, Robot
+from virgort.client.robot import Robot
+from virgort.client.streams import AVOIDANCE, MISSION, SAFETY, Telemetry
 from virgort.client.wire import (
     Ending,
     MissionResult,
@@ -74,6 +75,7 @@ __all__ = [
     "Robot",
     "RuntimeEvent",
     "StreamStats",
+    "Telemetry",
     "UnknownEvent",
     "UnknownVerb",
     "WaitTimeout",

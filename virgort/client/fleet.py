@@ -9,9 +9,10 @@ from typing import Any
 
 import zenoh
 
-from virgort.client import bridge, wire
+from virgort.client import bridge
 from virgort.client.errors import ClientClosed, ProtocolError
-from virgort.client.robot import Robot, _record
+from virgort.client.robot import Robot
+from virgort.client.streams import event_record, status_record
 from virgort.client.wire import RuntimeEvent
 from virgort.errors import TransportError, VirgortError
 from virgort.messages import Pose
@@ -137,7 +138,7 @@ class Fleet:
             The robot and its status.
         """
         return self._merged("status", RUNTIME_STATUS, queue,
-                            lambda raw: wire.status_of(_record(raw)))
+                            status_record)
 
     def events(self, *, queue: int = 256) -> AsyncIterator[tuple[str, RuntimeEvent]]:
         """(robot id, event) from every robot's event stream (one subscriber).
@@ -148,4 +149,4 @@ class Fleet:
             The robot and the event.
         """
         return self._merged("events", RUNTIME_EVENTS, queue,
-                            lambda raw: wire.event_of(codec.decode_event(raw)))
+                            event_record)

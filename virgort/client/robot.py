@@ -1,10 +1,9 @@
 """`Robot`: one robot's runtime seen from a script — an `await`-able action per command
-verb, an async generator per telemetry stream, and `wait` for a mission's end.
+verb and `wait` for a mission's end, on top of `Telemetry`'s streams.
 
 A `Robot` keeps two subscriptions for its whole life (events and status), so that the
 end of a mission is known the moment the runtime publishes it, whoever waits for it and
-whenever; every stream a script opens is one more subscriber, undeclared when the stream
-closes (a ``break`` out of ``async for``, or `contextlib.aclosing`).
+whenever.
 """
 
 from __future__ import annotations
@@ -14,12 +13,12 @@ import contextlib
 import json
 import logging
 import time
-from collections.abc import AsyncIterator, Callable, Iterable, Mapping
-from typing import Any, TypeVar
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 import zenoh
 
-from virgort.client import bridge, wire
+from virgort.client import bridge
 from virgort.client.errors import (
     Busy,
     ClientClosed,
@@ -30,34 +29,20 @@ from virgort.client.errors import (
     remote_error,
 )
 from virgort.client.missions import MissionTracker
-from virgort.client.wire import MissionResult, RuntimeEvent, event_type
+from virgort.client.streams import Telemetry, event_record, status_record
+from virgort.client.wire import MissionResult, status_of
 from virgort.errors import TransportError
-from virgort.messages import MagSample, Pose
-from virgort.runtime import journal as jr
 from virgort.runtime.status import RuntimeStatus
-from virgort.transport import codec
-from virgort.transport.keys import RobotKeys
 
 log = logging.getLogger("virgort.client")
 
-T = TypeVar("T")
-
 BUSY_FIRST_S = 0.01  # back-off of a stop refused as `busy`: doubled each time up to
 BUSY_MAX_S = 0.2
-AVOIDANCE = frozenset({jr.EventType.TRANSITION.value, jr.DETECTION})
-MISSION = frozenset({jr.EventType.MISSION.value, jr.EventType.MISSION_REACHED.value,
-                     jr.EventType.MISSION_FAILED.value, jr.EventType.WAYPOINT_REACHED.value})
-SAFETY = frozenset({jr.EventType.ESTOP.value, jr.EventType.STOP.value,
-                    jr.EventType.RESUME.value, jr.EventType.RESET.value,
-                    jr.EventType.SAFE_STOP.value, jr.EventType.RECOVERED.value, "plant_link"})
 
 
-def _record(raw: bytes) -> dict[str, Any]:
-    return codec.decode_record(raw)
-
-
-class Robot:
-    """One robot's runtime, reached over a Zenoh session.
+class Robot(Telemetry):
+    """One robot's runtime, reached over a Zenoh session: its streams (`Telemetry`),
+    a coroutine per command verb, and `wait`.
 
     Make one with `virgort.client.connect` (or `Fleet`); it is closed with the
     connection. Every method is a coroutine or an async generator to be used on the loop
@@ -75,20 +60,10 @@ class Robot:
 
     def __init__(self, session: zenoh.Session, robot_id: str, *,
                  reply_timeout: float = 3.0) -> None:
-        self.keys = RobotKeys(robot_id)
-        self.robot_id = robot_id
+        super().__init__(session, robot_id)
         self.reply_timeout = reply_timeout
-        self._session = session
         self._missions = MissionTracker()
-        self._stats: dict[str, bridge.StreamStats] = {}
-        self._feeds: set[bridge.Feed] = set()
         self._subs: list[Any] = []
-        self._closed = False
-
-    @property
-    def session(self) -> zenoh.Session:
-        """The Zenoh session this robot is reached over (for a script's own keys)."""
-        return self._session
 
     async def start(self) -> None:
         """Declare the two subscriptions that `wait` reads (called by `connect`)."""
@@ -98,13 +73,13 @@ class Robot:
 
     def _on_event(self, _key: str, raw: bytes) -> None:
         try:
-            self._missions.event(wire.event_of(codec.decode_event(raw)))
+            self._missions.event(event_record(raw))
         except (TransportError, ProtocolError) as exc:
             log.debug("%s: event not understood: %s", self.robot_id, exc)
 
     def _on_status(self, _key: str, raw: bytes) -> None:
         try:
-            self._missions.status(wire.status_of(_record(raw)).mission)
+            self._missions.status(status_record(raw).mission)
         except (TransportError, ProtocolError) as exc:
             log.debug("%s: status not understood: %s", self.robot_id, exc)
 
@@ -112,11 +87,9 @@ class Robot:
         """Undeclare every subscription; open streams end, waits raise `ClientClosed`."""
         if self._closed:
             return
-        self._closed = True
+        self._end_streams()
         for sub in self._subs:
             bridge.undeclare(sub)
-        for feed in list(self._feeds):
-            feed.close()
         self._missions.fail_all(ClientClosed(f"{self.robot_id}: connection closed"))
 
     # ------------------------------------------------------------------ commands
@@ -256,7 +229,7 @@ class Robot:
         RuntimeStatus
             The runtime's own status record (`virgort.runtime.status`).
         """
-        st = wire.status_of(await self._command("status", timeout=timeout) or {})
+        st = status_of(await self._command("status", timeout=timeout) or {})
         self._missions.status(st.mission)
         return st
 
@@ -332,119 +305,3 @@ class Robot:
             await self.status()
         except (RemoteError, NoReply, ProtocolError, ClientClosed) as exc:
             log.debug("%s: status check for wait failed: %s", self.robot_id, exc)
-
-    # ------------------------------------------------------------------ streams
-
-    def statistics(self) -> dict[str, dict[str, int]]:
-        """Per stream kind (``pose``, ``status``, ...): received, dropped, undecodable,
-        open."""
-        return {k: s.as_dict() for k, s in self._stats.items()}
-
-    async def _stream(self, name: str, key: str, queue: int,
-                      decode: Callable[[str, bytes], T | None]) -> AsyncIterator[T]:
-        """Each decoded sample of `key` (None from `decode`: skipped), through a feed of
-        `queue`; the subscriber lives as long as the generator."""
-        if self._closed:
-            raise ClientClosed(f"{self.robot_id}: connection closed")
-        stats = self._stats.setdefault(name, bridge.StreamStats())
-        feed = bridge.Feed(queue, stats)
-        sub = bridge.subscribe(self._session, key, feed.push)
-        self._feeds.add(feed)
-        stats.open += 1
-        try:
-            while True:
-                try:
-                    k, raw = await feed.get()
-                except ClientClosed:
-                    return
-                try:
-                    item = decode(k, raw)
-                except (TransportError, ProtocolError):
-                    stats.undecodable += 1
-                    continue
-                if item is not None:
-                    yield item
-        finally:
-            stats.open -= 1
-            self._feeds.discard(feed)
-            bridge.undeclare(sub)
-
-    def poses(self, *, queue: int = 1) -> AsyncIterator[Pose]:
-        """The robot's pose as the plant publishes it (latest value by default: a slow
-        reader gets the newest, the rest are counted as dropped).
-
-        Parameters
-        ----------
-        queue : int
-            Samples kept for a slow reader (1: the latest only).
-
-        Yields
-        ------
-        Pose
-            World frame, m and rad (`virgort.messages.Pose`).
-        """
-        return self._stream("pose", self.keys.pose, queue,
-                            lambda _k, raw: codec.decode_pose(raw))
-
-    def mag(self, *, queue: int = 1) -> AsyncIterator[MagSample]:
-        """Magnetometer samples as the plant publishes them (body frame, T).
-
-        Yields
-        ------
-        MagSample
-            `virgort.messages.MagSample`.
-        """
-        return self._stream("mag", self.keys.mag, queue,
-                            lambda _k, raw: codec.decode_mag(raw))
-
-    def statuses(self, *, queue: int = 1) -> AsyncIterator[RuntimeStatus]:
-        """The runtime's status publications (``commands.status_hz``, 5 Hz by default):
-        subscriptions only, so a read-only identity may use it.
-
-        Yields
-        ------
-        RuntimeStatus
-            The runtime's own status record.
-        """
-        return self._stream("status", self.keys.runtime_status, queue,
-                            lambda _k, raw: wire.status_of(_record(raw)))
-
-    def events(self, types: Iterable[str] | None = None, *,
-               queue: int = 256) -> AsyncIterator[RuntimeEvent]:
-        """The runtime's events as it publishes them, oldest first.
-
-        Parameters
-        ----------
-        types : iterable of str, optional
-            Only these wire types (e.g. `AVOIDANCE`, `MISSION`, `SAFETY`, or names such
-            as ``"estop"``); default every event.
-        queue : int
-            Events kept for a slow reader; beyond it the oldest are dropped (counted).
-
-        Yields
-        ------
-        RuntimeEvent
-            A `virgort.runtime.journal` record, a `DetectionRecord`, a `PlantLink` or an
-            `UnknownEvent`.
-        """
-        wanted = None if types is None else frozenset(types)
-
-        def decode(_k: str, raw: bytes) -> RuntimeEvent | None:
-            ev = wire.event_of(codec.decode_event(raw))
-            return ev if wanted is None or event_type(ev) in wanted else None
-
-        return self._stream("events", self.keys.events, queue, decode)
-
-    def detections(self, *, queue: int = 256) -> AsyncIterator[jr.DetectionRecord]:
-        """Each obstacle the runtime's detector flags (a rising flag), as logged.
-
-        Yields
-        ------
-        DetectionRecord
-            Approach angle (rad), |ΔB| (T), distance (m) and the pose then.
-        """
-        def decode(_k: str, raw: bytes) -> jr.DetectionRecord | None:
-            ev = wire.event_of(codec.decode_event(raw))
-            return ev if isinstance(ev, jr.DetectionRecord) else None
-
-        return self._stream("detections", self.keys.events, queue, decode)
