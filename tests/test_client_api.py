@@ -16,7 +16,7 @@ import pytest
 import zenoh
 
 import virgort.client as vc
-from tests.helpers import Procs, ready
+from tests.helpers import RELAX, Procs, ready
 from virgort.messages import Pose
 from virgort.runtime import journal as jr
 from virgort.runtime.mission import MissionOutcome
@@ -398,3 +398,38 @@ def test_fleet_over_one_session(robot_procs: Procs) -> None:
                     break
             await fleet["r1"].reset()
     asyncio.run(main())
+
+
+def test_a_runtime_restart_fails_the_waits_for_its_missions() -> None:
+    """The runtime is killed and started again: a wait for one of its missions raises
+    `RuntimeRestarted` (not a hang), and the new runtime's mission 1 is waited for
+    afresh (not taken for an old, replaced one)."""
+    p = Procs("r7")
+    try:
+        ready(p)
+
+        async def main() -> None:
+            async with vc.connect("r7", connect=f"tcp/127.0.0.1:{p.port}",
+                                  reply_timeout=10.0) as r:
+                pose = await _fresh(r)
+                await r.goto(pose.x, pose.y)
+                far = await r.goto(pose.x + 0.5, pose.y)
+                assert far == 2
+                waiting = asyncio.create_task(r.wait(far, timeout=60))
+                await asyncio.sleep(0.2)
+                p.procs["run"].kill()
+                p.procs["run"].wait(10)
+                p.start("run", ["run", "--robot", "r7", *RELAX])
+                with pytest.raises(vc.RuntimeRestarted):
+                    await asyncio.wait_for(waiting, 30)
+                deadline = time.monotonic() + 30
+                while (st := await r.status()).hold is not None or st.pose is None:
+                    assert time.monotonic() < deadline, st.hold
+                    await asyncio.sleep(0.1)
+                mission = await r.goto(st.pose.x, st.pose.y)
+                assert mission == 1
+                assert await r.wait(mission, timeout=30) == vc.MissionResult(
+                    1, vc.Ending.REACHED)
+        asyncio.run(main())
+    finally:
+        p.close()

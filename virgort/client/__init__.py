@@ -38,6 +38,7 @@ from virgort.client.errors import (
     NoReply,
     ProtocolError,
     RemoteError,
+    RuntimeRestarted,
     UnknownVerb,
     WaitTimeout,
 )
@@ -74,6 +75,7 @@ __all__ = [
     "RemoteError",
     "Robot",
     "RuntimeEvent",
+    "RuntimeRestarted",
     "StreamStats",
     "Telemetry",
     "UnknownEvent",

@@ -230,6 +230,28 @@ def subscribe(session: zenoh.Session, key: str, on_raw: OnRaw) -> zenoh.Subscrib
         raise ClientError(f"cannot subscribe to {key}: {exc}") from exc
 
 
+def watch_liveliness(session: zenoh.Session, key: str,
+                     on_change: Callable[[str, bool], None]) -> zenoh.Subscriber[None]:
+    """Liveliness tokens under `key`: `on_change(token key, alive)` on the running loop,
+    for those already there (history) and for each one that comes or goes.
+
+    Returns
+    -------
+    zenoh.Subscriber
+        Undeclare it to stop.
+    """
+    hand = _handing(asyncio.get_running_loop(), on_change)
+
+    def callback(sample: zenoh.Sample) -> None:  # Zenoh's thread
+        hand(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+    try:
+        return session.liveliness().declare_subscriber(
+            key, zenoh.handlers.Callback(callback, indirect=False), history=True)
+    except zenoh.ZError as exc:
+        raise ClientError(f"cannot watch liveliness of {key}: {exc}") from exc
+
+
 def undeclare(entity: Any) -> None:
     """Undeclare a subscriber (or any Zenoh entity); quiet if it is gone already."""
     with contextlib.suppress(zenoh.ZError):

@@ -136,5 +136,20 @@ class WaitTimeout(ClientError, TimeoutError):
         super().__init__(f"{robot}: mission {mission} still not ended after {timeout:g} s")
 
 
+class RuntimeRestarted(ClientError):
+    """The robot's runtime was replaced by a new process while a mission was waited for:
+    the mission is lost (the new runtime numbers its missions afresh).
+
+    Attributes
+    ----------
+    robot : str
+        The robot.
+    """
+
+    def __init__(self, robot: str) -> None:
+        self.robot = robot
+        super().__init__(f"{robot}: the runtime restarted; its missions are gone")
+
+
 class ProtocolError(ClientError):
     """A reply or a publication could not be understood (not the documented wire form)."""

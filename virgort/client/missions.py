@@ -59,8 +59,15 @@ class MissionTracker:
         if not waiting:
             self._waiters.pop(mission, None)
 
+    def restarted(self, exc: BaseException) -> None:
+        """A new runtime took over: what was known is void (it numbers missions afresh),
+        and every waiter raises `exc`."""
+        self.fail_all(exc)
+        self._ended.clear()
+        self.newest = 0
+
     def fail_all(self, exc: BaseException) -> None:
-        """Every waiter raises `exc` (the connection closed)."""
+        """Every waiter raises `exc` (the connection closed, the runtime restarted)."""
         for futs in self._waiters.values():
             for f in futs:
                 if not f.done():
