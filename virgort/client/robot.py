@@ -25,6 +25,7 @@ from virgort.client.errors import (
     NoReply,
     ProtocolError,
     RemoteError,
+    RuntimeRestarted,
     WaitTimeout,
     remote_error,
 )
@@ -33,6 +34,7 @@ from virgort.client.streams import Telemetry, event_record, status_record
 from virgort.client.wire import MissionResult, status_of
 from virgort.errors import TransportError
 from virgort.runtime.status import RuntimeStatus
+from virgort.transport.keys import token_owner
 
 log = logging.getLogger("virgort.client")
 
@@ -64,12 +66,32 @@ class Robot(Telemetry):
         self.reply_timeout = reply_timeout
         self._missions = MissionTracker()
         self._subs: list[Any] = []
+        self._runtimes: dict[str, bool] = {}  # runtime token owner → alive
+        self._serving: str | None = None  # the runtime whose missions are tracked
+
+    def _on_runtime(self, key: str, alive: bool) -> None:
+        """A runtime token came or went. The runtime whose missions are tracked is the
+        first one seen; once its token has gone and another runtime's is there, that one
+        has taken over (a restart): what was known is void. A second runtime beside a
+        live one (a conflict the runtimes report themselves) changes nothing here."""
+        self._runtimes[token_owner(key)] = alive
+        live = [o for o, up in self._runtimes.items() if up]
+        if self._serving is None or self._serving in live or not live:
+            self._serving = self._serving or (live[0] if live else None)
+            return
+        log.info("%s: runtime %s took over; missions waited for are lost", self.robot_id,
+                 live[0])
+        self._serving = live[0]
+        self._missions.restarted(RuntimeRestarted(self.robot_id))
 
     async def start(self) -> None:
-        """Declare the two subscriptions that `wait` reads (called by `connect`)."""
+        """Declare the subscriptions that `wait` reads: events, status, and the runtime's
+        liveliness (called by `connect`)."""
         self._subs = [bridge.subscribe(self._session, self.keys.events, self._on_event),
                       bridge.subscribe(self._session, self.keys.runtime_status,
-                                       self._on_status)]
+                                       self._on_status),
+                      bridge.watch_liveliness(self._session, self.keys.alive_runtime,
+                                              self._on_runtime)]
 
     def _on_event(self, _key: str, raw: bytes) -> None:
         try:
@@ -279,6 +301,8 @@ class Robot(Telemetry):
         ------
         WaitTimeout
             If it had not ended within `timeout`.
+        RuntimeRestarted
+            If a new runtime process took over the robot meanwhile (the mission is lost).
         ClientClosed
             If the connection closed first.
         """
