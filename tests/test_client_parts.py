@@ -197,6 +197,17 @@ def test_the_first_word_on_a_mission_stands_and_old_ends_are_bounded() -> None:
     asyncio.run(main())
 
 
+def test_a_restart_fails_the_waits_and_forgets_the_old_ids() -> None:
+    async def main() -> None:
+        t = MissionTracker()
+        t.event(jr.MissionStarted(0, 5, 1))
+        fut = t.waiter(6)
+        t.restarted(RuntimeError("restarted"))
+        assert isinstance(fut.exception(), RuntimeError)
+        assert t.newest == 0 and t.result(1) is None  # mission 1 of the new runtime: open
+    asyncio.run(main())
+
+
 def test_importing_the_client_loads_no_heavy_module() -> None:
     """`import virgort.client` stays light: no numpy, pydantic, config model, simulator,
     magnetics, runtime tasks, harness or plotting (start-up of scripts and the CLI)."""

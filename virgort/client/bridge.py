@@ -169,7 +169,11 @@ async def query(session: zenoh.Session, key: str, payload: bytes | None, timeout
     except zenoh.ZError as exc:
         raise ClientError(f"query {key} failed: {exc}") from exc
     try:
-        await done
+        # Zenoh ends every query by its timeout; the guard is for a drop that never comes.
+        async with asyncio.timeout(timeout + 1.0):
+            await done
+    except TimeoutError:
+        token.cancel()
     except asyncio.CancelledError:
         token.cancel()
         raise

@@ -41,6 +41,7 @@ class Fleet:
             raise ValueError(f"a fleet needs distinct robot ids, got {ids}")
         self._session = session
         self._robots = {rid: Robot(session, rid, reply_timeout=reply_timeout) for rid in ids}
+        self._feeds: set[bridge.Feed] = set()
         self._closed = False
 
     async def start(self) -> None:
@@ -51,6 +52,8 @@ class Fleet:
     async def close(self) -> None:
         """Close every robot (see `Robot.close`)."""
         self._closed = True
+        for feed in list(self._feeds):
+            feed.close()
         for r in self._robots.values():
             await r.close()
 
@@ -101,6 +104,7 @@ class Fleet:
         stats = bridge.StreamStats()
         feed = bridge.Feed(queue, stats)
         sub = bridge.subscribe(self._session, f"{ROOT}/*/{rel}", feed.push)
+        self._feeds.add(feed)
         try:
             while not self._closed:
                 key, raw = await feed.get()
@@ -117,6 +121,7 @@ class Fleet:
         except ClientClosed:
             return
         finally:
+            self._feeds.discard(feed)
             bridge.undeclare(sub)
 
     def poses(self, *, queue: int = 64) -> AsyncIterator[tuple[str, Pose]]:
