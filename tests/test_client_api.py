@@ -64,7 +64,7 @@ def test_goto_reply_carries_the_mission_id_and_wait_resolves_on_its_end(
     async def body(r: vc.Robot) -> None:
         pose = await _fresh(r)
         before = (await r.status()).mission.id
-        mission = await r.goto(pose.x + 0.03, pose.y)
+        mission = await r.goto(pose.x + 0.05, pose.y)  # the waypoint zone is 2 cm
         st = await r.status()
         assert mission == before + 1 == st.mission.id, (mission, before, st.mission)
         assert st.mission.state is MissionOutcome.ACTIVE
@@ -72,7 +72,7 @@ def test_goto_reply_carries_the_mission_id_and_wait_resolves_on_its_end(
         assert result == vc.MissionResult(mission, vc.Ending.REACHED), result
         after = await r.status()
         assert after.mission.id == mission and after.mission.state is MissionOutcome.REACHED
-        assert after.pose is not None and after.pose.x - pose.x > 0.01, after.pose
+        assert after.pose is not None and after.pose.x - pose.x > 0.025, after.pose
     run(robot_procs, body)
 
 
@@ -90,7 +90,7 @@ def test_wait_is_for_its_own_mission_not_one_sent_a_moment_before(robot_procs: P
             watch_b = asyncio.create_task(w.wait(first + 1, timeout=30))
             await asyncio.sleep(0.05)
             a = await r.goto(pose.x, pose.y)  # would be reached in ~0.2 s
-            b = await r.goto(pose.x + 0.03, pose.y)  # ~1 s of driving
+            b = await r.goto(pose.x + 0.06, pose.y)  # > 1 s of driving (2 cm zone)
             assert (a, b) == (first, first + 1)
             t0 = time.monotonic()
             got_b = await r.wait(b, timeout=30)
@@ -98,7 +98,7 @@ def test_wait_is_for_its_own_mission_not_one_sent_a_moment_before(robot_procs: P
             st = await r.status()
             assert got_b == vc.MissionResult(b, vc.Ending.REACHED), got_b
             assert st.mission.id == b and st.mission.state is MissionOutcome.REACHED, st
-            assert took > 0.3, took  # B drove; it was not A's end that answered
+            assert took > 0.5, took  # B drove; it was not A's end that answered
             cancelled = vc.MissionResult(a, vc.Ending.CANCELLED, by=b)
             assert await r.wait(a, timeout=1) == cancelled
             assert await watch_a == cancelled
