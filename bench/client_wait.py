@@ -4,10 +4,9 @@ its `mission_reached` event reaching this process to `wait` returning, against t
 p99 goal.
 
 Both ends are stamped in this process on its monotonic clock: a plain Zenoh callback on
-the same event key (on the client's own session) notes when the event arrived, and the
-script notes when `await robot.wait(mission)` returned. (Zenoh runs the two callbacks
-for one sample one after the other on its thread, in no set order: a lag may come out a
-few tens of µs below zero.) The floor beside it is the bare
+the same event key (on the client's own session, declared before the client's subscribers)
+notes when the event arrived, and the script notes when `await robot.wait(mission)`
+returned. The floor beside it is the bare
 hand-over from that callback into the loop (`call_soon_threadsafe`, then the loop runs
 it), measured on the same events.
 
@@ -64,8 +63,11 @@ async def _measure(hub: str, robot: str, missions: int) -> dict[str, Any]:
 
     lags: list[float] = []
     held = 0
-    async with vc.connect(robot, connect=hub, reply_timeout=15.0) as r:
-        sub = r.session.declare_subscriber(RobotKeys(robot).events, on_event)
+    session = await vc.open_session(connect=hub)
+    # Declared before the client's own subscribers on the same session (Zenoh calls a
+    # sample's subscribers in the order they were declared, on one thread).
+    sub = session.declare_subscriber(RobotKeys(robot).events, on_event)
+    async with vc.connect(robot, session=session, reply_timeout=15.0) as r:
         try:
             deadline = time.monotonic() + 30
             while True:
@@ -99,6 +101,7 @@ async def _measure(hub: str, robot: str, missions: int) -> dict[str, Any]:
                 lags.append(returned - arrived[mission])
         finally:
             sub.undeclare()
+    await asyncio.to_thread(session.close)
     return {"lags_s": lags, "hop_s": [hop[m] for m in sorted(hop)], "held": held}
 
 
