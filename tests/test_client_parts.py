@@ -5,12 +5,15 @@ mission bookkeeping behind `wait` as tables, and the package's import weight."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import subprocess
 import sys
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hs
 
 from tests.helpers import ROOT
 from virgort.client import wire
@@ -130,6 +133,27 @@ def test_a_malformed_status_names_its_field(change: dict[str, Any], field: str) 
     d = {**codec.jsonable(_status().as_dict()), **change}
     with pytest.raises(ProtocolError, match=f"^{field}:"):
         wire.status_of(d)
+
+
+_JSON = hs.recursive(hs.none() | hs.booleans() | hs.integers() | hs.floats(allow_nan=False)
+                     | hs.text(max_size=8), lambda inner: hs.lists(inner, max_size=3)
+                     | hs.dictionaries(hs.text(max_size=6), inner, max_size=3), max_leaves=8)
+_KEYS = hs.sampled_from(["t", "t_s", "type", "kind", "mission", "id", "index", "reason",
+                         "from", "to", "intermediate", "pose", "plant", "goal", "wheels",
+                         "mode", "robot", "running", "alpha_deg", "changes", "faults"])
+
+
+@settings(max_examples=300, deadline=None)
+@given(base=hs.sampled_from([e.as_dict() for e in EVENTS] + [_status().as_dict()]),
+       changes=hs.dictionaries(_KEYS, _JSON, max_size=4))
+def test_a_garbled_record_is_a_protocol_error_and_nothing_else(
+        base: dict[str, Any], changes: dict[str, Any]) -> None:
+    """Any record near a real one is read or refused as `ProtocolError`, never another
+    exception (a stream or a wait would die of one)."""
+    d = {**codec.jsonable(base), **changes}
+    for read in (wire.event_of, wire.status_of):
+        with contextlib.suppress(ProtocolError):
+            read(d)
 
 
 def test_remote_codes_map_to_their_leaves() -> None:

@@ -10,10 +10,11 @@ documented form raises `ProtocolError` naming the field.
 from __future__ import annotations
 
 import enum
+import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from virgort.client.errors import ProtocolError
 from virgort.control.avoidance import Mode, Transition
@@ -21,6 +22,8 @@ from virgort.messages import PlantStatus, Pose
 from virgort.runtime import journal as jr
 from virgort.runtime.mission import MissionOutcome
 from virgort.runtime.status import HeldMode, MissionStatus, RuntimeStatus
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,6 +146,21 @@ def _mode(value: Any, name: str) -> HeldMode | Mode:
 # --------------------------------------------------------------------------- status
 
 
+def _checked(read: Callable[[Mapping[str, Any]], T]) -> Callable[[Mapping[str, Any]], T]:
+    """`read`, with any slip on a malformed record (a goal that is no pair, faults that
+    are no list) raised as `ProtocolError` too."""
+    @functools.wraps(read)
+    def checked(d: Mapping[str, Any]) -> T:
+        if not isinstance(d, Mapping):
+            raise ProtocolError(f"record: expected an object, got {type(d).__name__}")
+        try:
+            return read(d)
+        except (TypeError, ValueError, IndexError, KeyError) as exc:
+            raise ProtocolError(f"record: {type(exc).__name__}: {exc}") from exc
+    return checked
+
+
+@_checked
 def status_of(d: Mapping[str, Any]) -> RuntimeStatus:
     """A `RuntimeStatus` from its wire form (a status publication or a `status` reply).
 
@@ -221,6 +239,7 @@ def _detection(t: float, d: Mapping[str, Any]) -> jr.DetectionRecord:
                               _num(d, "x_m", True), _num(d, "y_m", True))
 
 
+@_checked
 def event_of(d: Mapping[str, Any]) -> RuntimeEvent:
     """The runtime's record of one event from its wire form (an event publication).
 
