@@ -433,3 +433,29 @@ def test_a_runtime_restart_fails_the_waits_for_its_missions() -> None:
         asyncio.run(main())
     finally:
         p.close()
+
+
+def test_closing_the_connection_ends_streams_and_waits(robot_procs: Procs) -> None:
+    """A stream being read ends (no exception) and a pending wait raises `ClientClosed`
+    when the connection closes; afterwards the robot refuses to be used."""
+    async def main() -> None:
+        conn = vc.connect("ghost2", connect=f"tcp/127.0.0.1:{robot_procs.port}",
+                          reply_timeout=0.5)
+        r = await conn
+        got: list[Pose] = []
+
+        async def read() -> str:
+            async for pose in r.poses():
+                got.append(pose)
+            return "ended"
+
+        reading = asyncio.create_task(read())
+        waiting = asyncio.create_task(r.wait(99, timeout=30))
+        await asyncio.sleep(0.3)
+        await conn.aclose()
+        assert await asyncio.wait_for(reading, 5) == "ended" and not got
+        with pytest.raises(vc.ClientClosed):
+            await asyncio.wait_for(waiting, 5)
+        with pytest.raises(vc.ClientClosed):
+            await r.status()
+    asyncio.run(main())
