@@ -15,11 +15,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as hs
 
+import virgort.client as vc
 from tests.helpers import ROOT
 from virgort.client import wire
 from virgort.client.errors import BadRequest, Busy, ProtocolError, RemoteError, remote_error
 from virgort.client.missions import MissionTracker
-from virgort.client.wire import Ending, MissionResult, PlantLink, UnknownEvent
+from virgort.client.types import Ending, MissionResult, PlantLink, UnknownEvent
 from virgort.control import avoidance as av
 from virgort.messages import PlantStatus, Pose
 from virgort.runtime import journal as jr
@@ -156,6 +157,12 @@ def test_a_garbled_record_is_a_protocol_error_and_nothing_else(
             read(d)
 
 
+def test_the_event_sets_name_journal_types() -> None:
+    names = {e.value for e in jr.EventType} | {jr.DETECTION, "plant_link"}
+    for group in (vc.AVOIDANCE, vc.MISSION, vc.SAFETY):
+        assert group <= names, group - names
+
+
 def test_remote_codes_map_to_their_leaves() -> None:
     e = remote_error("busy", "rate limit", robot="r1", verb="estop")
     assert type(e) is Busy and isinstance(e, RemoteError) and (e.robot, e.verb) == ("r1",
@@ -234,14 +241,16 @@ def test_a_restart_fails_the_waits_and_forgets_the_old_ids() -> None:
 
 def test_importing_the_client_loads_no_heavy_module() -> None:
     """`import virgort.client` stays light: no numpy, pydantic, config model, simulator,
-    magnetics, runtime tasks, harness or plotting (start-up of scripts and the CLI)."""
+    magnetics, harness or plotting, and not even the runtime's records and the codecs
+    (they load with the first decoded sample): start-up of scripts and the CLI."""
     out = subprocess.run([sys.executable, "-X", "importtime", "-c", "import virgort.client"],
                          cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     loaded = {line.rsplit("|", 1)[1].strip() for line in out.stderr.splitlines()
               if line.startswith("import time:") and "|" in line}
     heavy = {"numpy", "matplotlib", "pydantic", "virgort.config", "virgort.sim",
-             "virgort.magnetics", "virgort.runtime.runtime", "virgort.harness",
-             "virgort.detector", "virgort.transport.commands", "virgort.transport.session"}
+             "virgort.magnetics", "virgort.runtime", "virgort.harness", "virgort.control",
+             "virgort.detector", "virgort.transport.commands", "virgort.transport.session",
+             "virgort.transport.codec", "virgort.messages", "virgort.client.wire"}
     assert "virgort.client" in loaded
     assert not loaded & heavy, sorted(loaded & heavy)

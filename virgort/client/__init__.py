@@ -22,7 +22,7 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Callable, Generator, Iterable, Sequence
 from types import TracebackType
-from typing import Any, Generic, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 import zenoh
 
@@ -45,14 +45,20 @@ from virgort.client.errors import (
 from virgort.client.fleet import Fleet
 from virgort.client.robot import Robot
 from virgort.client.streams import AVOIDANCE, MISSION, SAFETY, Telemetry
-from virgort.client.wire import (
-    Ending,
-    MissionResult,
-    PlantLink,
-    RuntimeEvent,
-    UnknownEvent,
-    event_type,
-)
+from virgort.client.types import Ending, MissionResult, PlantLink, UnknownEvent
+
+if TYPE_CHECKING:
+    from virgort.client.wire import RuntimeEvent, event_type
+
+
+def __getattr__(name: str) -> Any:
+    # The runtime's record types load with the first decoded sample, not at import.
+    if name in ("RuntimeEvent", "event_type"):
+        from virgort.client import wire
+
+        return getattr(wire, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "AVOIDANCE",

@@ -5,20 +5,21 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import AsyncIterator, Awaitable, Callable, Iterable, Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import zenoh
 
 from virgort.client import bridge
 from virgort.client.errors import ClientClosed, ProtocolError
 from virgort.client.robot import Robot
-from virgort.client.streams import event_record, status_record
-from virgort.client.wire import RuntimeEvent
+from virgort.client.streams import event_record, pose_record, status_record
 from virgort.errors import TransportError, VirgortError
-from virgort.messages import Pose
-from virgort.runtime.status import RuntimeStatus
-from virgort.transport import codec
 from virgort.transport.keys import ROOT, RUNTIME_EVENTS, RUNTIME_STATUS, STATE_POSE, robot_of
+
+if TYPE_CHECKING:
+    from virgort.client.wire import RuntimeEvent
+    from virgort.messages import Pose
+    from virgort.runtime.status import RuntimeStatus
 
 
 class Fleet:
@@ -132,7 +133,7 @@ class Fleet:
         tuple of (str, Pose)
             The robot and its pose.
         """
-        return self._merged("pose", STATE_POSE, queue, codec.decode_pose)
+        return self._merged("pose", STATE_POSE, queue, pose_record)
 
     def statuses(self, *, queue: int = 64) -> AsyncIterator[tuple[str, RuntimeStatus]]:
         """(robot id, status) from every robot's status publications (one subscriber).

@@ -11,7 +11,8 @@ from __future__ import annotations
 import asyncio
 from collections import OrderedDict
 
-from virgort.client.wire import Ending, MissionResult, RuntimeEvent
+from virgort.client.types import Ending, MissionResult
+from virgort.client.wire import RuntimeEvent
 from virgort.runtime import journal as jr
 from virgort.runtime.mission import MissionOutcome
 from virgort.runtime.status import MissionStatus

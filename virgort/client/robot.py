@@ -14,7 +14,7 @@ import json
 import logging
 import time
 from collections.abc import Iterable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import zenoh
 
@@ -29,12 +29,14 @@ from virgort.client.errors import (
     WaitTimeout,
     remote_error,
 )
-from virgort.client.missions import MissionTracker
 from virgort.client.streams import Telemetry, event_record, status_record
-from virgort.client.wire import MissionResult, status_of
 from virgort.errors import TransportError
-from virgort.runtime.status import RuntimeStatus
 from virgort.transport.keys import token_owner
+
+if TYPE_CHECKING:  # (loaded when first needed: `import virgort.client` is light)
+    from virgort.client.missions import MissionTracker
+    from virgort.client.types import MissionResult
+    from virgort.runtime.status import RuntimeStatus
 
 log = logging.getLogger("virgort.client")
 
@@ -64,7 +66,7 @@ class Robot(Telemetry):
                  reply_timeout: float = 3.0) -> None:
         super().__init__(session, robot_id)
         self.reply_timeout = reply_timeout
-        self._missions = MissionTracker()
+        self._missions: MissionTracker | None = None  # from the first mission or wait on
         self._subs: list[Any] = []
         self._runtimes: dict[str, bool] = {}  # runtime token owner → alive
         self._serving: str | None = None  # the runtime whose missions are tracked
@@ -82,26 +84,35 @@ class Robot(Telemetry):
         log.info("%s: runtime %s took over; missions waited for are lost", self.robot_id,
                  live[0])
         self._serving = live[0]
-        self._missions.restarted(RuntimeRestarted(self.robot_id))
+        self._tracker().restarted(RuntimeRestarted(self.robot_id))
 
     async def start(self) -> None:
-        """Declare the subscriptions that `wait` reads: events, status, and the runtime's
-        liveliness (called by `connect`)."""
-        self._subs = [bridge.subscribe(self._session, self.keys.events, self._on_event),
-                      bridge.subscribe(self._session, self.keys.runtime_status,
-                                       self._on_status),
-                      bridge.watch_liveliness(self._session, self.keys.alive_runtime,
-                                              self._on_runtime)]
+        """Nothing to declare yet (called by `connect`): the subscriptions that `wait`
+        reads come with the first `goto`, `waypoints` or `wait` (see `_tracker`)."""
+
+    def _tracker(self) -> MissionTracker:
+        """The mission bookkeeping, started at the first use (on the loop): its
+        subscriptions to the events, the status and the runtime's liveliness."""
+        if self._missions is None:
+            from virgort.client.missions import MissionTracker
+
+            self._missions = MissionTracker()
+            self._subs = [
+                bridge.subscribe(self._session, self.keys.events, self._on_event),
+                bridge.subscribe(self._session, self.keys.runtime_status, self._on_status),
+                bridge.watch_liveliness(self._session, self.keys.alive_runtime,
+                                        self._on_runtime)]
+        return self._missions
 
     def _on_event(self, _key: str, raw: bytes) -> None:
         try:
-            self._missions.event(event_record(raw))
+            self._tracker().event(event_record(raw))
         except (TransportError, ProtocolError) as exc:
             log.debug("%s: event not understood: %s", self.robot_id, exc)
 
     def _on_status(self, _key: str, raw: bytes) -> None:
         try:
-            self._missions.status(status_record(raw).mission)
+            self._tracker().status(status_record(raw).mission)
         except (TransportError, ProtocolError) as exc:
             log.debug("%s: status not understood: %s", self.robot_id, exc)
 
@@ -112,7 +123,8 @@ class Robot(Telemetry):
         self._end_streams()
         for sub in self._subs:
             bridge.undeclare(sub)
-        self._missions.fail_all(ClientClosed(f"{self.robot_id}: connection closed"))
+        if self._missions is not None:
+            self._missions.fail_all(ClientClosed(f"{self.robot_id}: connection closed"))
 
     # ------------------------------------------------------------------ commands
 
@@ -184,7 +196,7 @@ class Robot(Telemetry):
         mission = data.get("mission") if isinstance(data, dict) else None
         if not isinstance(mission, int) or isinstance(mission, bool):
             raise ProtocolError(f"{self.robot_id} {verb}: reply carries no mission id")
-        self._missions.started(mission)
+        self._tracker().started(mission)
         return mission
 
     async def goto(self, x_m: float, y_m: float, *, timeout: float | None = None) -> int:
@@ -202,6 +214,7 @@ class Robot(Telemetry):
         NoReply
             If no reply came in time.
         """
+        self._tracker()  # listening before the mission starts
         data = await self._command("goto", {"x_m": x_m, "y_m": y_m}, timeout=timeout)
         return self._mission_id(data, "goto")
 
@@ -222,6 +235,7 @@ class Robot(Telemetry):
             If no reply came in time.
         """
         body = {"points": [{"x_m": x, "y_m": y} for x, y in points]}
+        self._tracker()
         return self._mission_id(await self._command("waypoints", body, timeout=timeout),
                                 "waypoints")
 
@@ -251,8 +265,11 @@ class Robot(Telemetry):
         RuntimeStatus
             The runtime's own status record (`virgort.runtime.status`).
         """
+        from virgort.client.wire import status_of
+
         st = status_of(await self._command("status", timeout=timeout) or {})
-        self._missions.status(st.mission)
+        if self._missions is not None:
+            self._missions.status(st.mission)
         return st
 
     async def get_params(self, *, timeout: float | None = None) -> dict[str, Any]:
@@ -308,7 +325,8 @@ class Robot(Telemetry):
         """
         if self._closed:
             raise ClientClosed(f"{self.robot_id}: connection closed")
-        fut = self._missions.waiter(mission)
+        tracker = self._tracker()
+        fut = tracker.waiter(mission)
         check = None if fut.done() else asyncio.create_task(
             self._check_once(), name=f"client:{self.robot_id}:wait-check")
         try:
@@ -317,7 +335,7 @@ class Robot(Telemetry):
         except TimeoutError:
             raise WaitTimeout(self.robot_id, mission, timeout or 0.0) from None
         finally:
-            self._missions.forget(mission, fut)
+            tracker.forget(mission, fut)
             if check is not None:
                 check.cancel()
                 with contextlib.suppress(asyncio.CancelledError):

@@ -9,38 +9,58 @@ commands and `wait` on top.
 from __future__ import annotations
 
 from collections.abc import AsyncIterator, Callable, Iterable
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 import zenoh
 
-from virgort.client import bridge, wire
+from virgort.client import bridge
 from virgort.client.errors import ClientClosed, ProtocolError
-from virgort.client.wire import RuntimeEvent, event_type
 from virgort.errors import TransportError
-from virgort.messages import MagSample, Pose
-from virgort.runtime import journal as jr
-from virgort.runtime.status import RuntimeStatus
-from virgort.transport import codec
 from virgort.transport.keys import RobotKeys
+
+if TYPE_CHECKING:  # (loaded at the first sample decoded: `import virgort.client` is light)
+    from virgort.client.wire import RuntimeEvent
+    from virgort.messages import MagSample, Pose
+    from virgort.runtime import journal as jr
+    from virgort.runtime.status import RuntimeStatus
 
 T = TypeVar("T")
 
-AVOIDANCE = frozenset({jr.EventType.TRANSITION.value, jr.DETECTION})
-MISSION = frozenset({jr.EventType.MISSION.value, jr.EventType.MISSION_REACHED.value,
-                     jr.EventType.MISSION_FAILED.value, jr.EventType.WAYPOINT_REACHED.value})
-SAFETY = frozenset({jr.EventType.ESTOP.value, jr.EventType.STOP.value,
-                    jr.EventType.RESUME.value, jr.EventType.RESET.value,
-                    jr.EventType.SAFE_STOP.value, jr.EventType.RECOVERED.value, "plant_link"})
+# Event types by wire name (`virgort.runtime.journal.EventType`; tests check they match).
+AVOIDANCE = frozenset({"transition", "detection"})
+MISSION = frozenset({"mission", "mission_reached", "mission_failed", "waypoint_reached"})
+SAFETY = frozenset({"estop", "stop", "resume", "reset", "safe_stop", "recovered",
+                    "plant_link"})
 
 
 def status_record(raw: bytes) -> RuntimeStatus:
     """A status publication's payload as the runtime's `RuntimeStatus`."""
+    from virgort.client import wire
+    from virgort.transport import codec
+
     return wire.status_of(codec.decode_record(raw))
 
 
 def event_record(raw: bytes) -> RuntimeEvent:
     """An event publication's payload as the runtime's record of it."""
+    from virgort.client import wire
+    from virgort.transport import codec
+
     return wire.event_of(codec.decode_event(raw))
+
+
+def pose_record(raw: bytes) -> Pose:
+    """A pose publication's payload as a `Pose`."""
+    from virgort.transport import codec
+
+    return codec.decode_pose(raw)
+
+
+def mag_record(raw: bytes) -> MagSample:
+    """A magnetometer sample's payload as a `MagSample`."""
+    from virgort.transport import codec
+
+    return codec.decode_mag(raw)
 
 
 class Telemetry:
@@ -122,8 +142,7 @@ class Telemetry:
         Pose
             World frame, m and rad (`virgort.messages.Pose`).
         """
-        return self._stream("pose", self.keys.pose, queue,
-                            lambda _k, raw: codec.decode_pose(raw))
+        return self._stream("pose", self.keys.pose, queue, lambda _k, raw: pose_record(raw))
 
     def mag(self, *, queue: int = 1) -> AsyncIterator[MagSample]:
         """Magnetometer samples as the plant publishes them (body frame, T).
@@ -133,8 +152,7 @@ class Telemetry:
         MagSample
             `virgort.messages.MagSample`.
         """
-        return self._stream("mag", self.keys.mag, queue,
-                            lambda _k, raw: codec.decode_mag(raw))
+        return self._stream("mag", self.keys.mag, queue, lambda _k, raw: mag_record(raw))
 
     def statuses(self, *, queue: int = 1) -> AsyncIterator[RuntimeStatus]:
         """The runtime's status publications (``commands.status_hz``, 5 Hz by default):
@@ -169,6 +187,8 @@ class Telemetry:
         wanted = None if types is None else frozenset(types)
 
         def decode(_k: str, raw: bytes) -> RuntimeEvent | None:
+            from virgort.client.wire import event_type
+
             ev = event_record(raw)
             return ev if wanted is None or event_type(ev) in wanted else None
 
@@ -183,6 +203,8 @@ class Telemetry:
             Approach angle (rad), |ΔB| (T), distance (m) and the pose then.
         """
         def decode(_k: str, raw: bytes) -> jr.DetectionRecord | None:
+            from virgort.runtime import journal as jr
+
             ev = event_record(raw)
             return ev if isinstance(ev, jr.DetectionRecord) else None
 
