@@ -13,13 +13,14 @@ from typing import Any
 import zenoh
 
 from virgort.cli import fleet_cmd
-from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE, robot_cfg
+from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE
+from virgort.cli.remote import remote_from_args
 from virgort.errors import CommandError, UsageError
-from virgort.runtime.mission import MissionOutcome
+from virgort.messages import MissionOutcome
 from virgort.transport import client
-from virgort.transport.commands import PRIORITY_VERBS
 from virgort.transport.keys import VERB_RE, VERBS
-from virgort.transport.session import add_session_args, open_session, zenoh_config_from_args
+from virgort.transport.replies import PRIORITY_VERBS
+from virgort.transport.session import add_session_args, open_session
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -199,13 +200,13 @@ def cmd_cmd(args: argparse.Namespace) -> int:
     try:
         _check_cmd_args(args)
         chunk = fleet_cmd.chunk_of(args.robot, args.all_robots, args.verb) if fleet else ""
-        cfg = robot_cfg(args, None if fleet else args.robot)
+        remote = remote_from_args(args, None if fleet else args.robot)
     except UsageError as exc:
         sys.stderr.write(f"virgort cmd: error: {exc}\n")
         return EXIT_USAGE
-    zc = zenoh_config_from_args(cfg.zenoh, args)
-    rid = cfg.robot_id
-    timeout_s = cfg.commands.reply_timeout_s if args.timeout is None else args.timeout
+    zc = remote.zenoh
+    rid = remote.robot_id
+    timeout_s = remote.reply_timeout_s if args.timeout is None else args.timeout
     if fleet:
         with open_session(zc) as session:
             return fleet_cmd.run_fleet(session, chunk, args.verb, timeout_s, args.json)
@@ -219,7 +220,7 @@ def cmd_cmd(args: argparse.Namespace) -> int:
         if args.verb == "wait-idle":
             with open_session(zc) as session:
                 return _wait_idle(session, rid, 60.0 if args.timeout is None else args.timeout,
-                                  cfg.commands.reply_timeout_s, args.json, args.mission)
+                                  remote.reply_timeout_s, args.json, args.mission)
         verb, body = _request(args.verb, args.args)
         with open_session(zc) as session:
             reply = _call_retrying(session, rid, verb, body, None, timeout_s)

@@ -8,11 +8,13 @@ import logging
 import math
 import sys
 from collections.abc import Callable
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
-from virgort.config import VirgoConfig, load_config, with_overrides
 from virgort.errors import UsageError
 from virgort.transport.keys import check_robot_id
+
+if TYPE_CHECKING:  # the config model (pydantic) is imported only by the commands using it
+    from virgort.config import VirgoConfig
 
 EXIT_OK = 0
 EXIT_FAIL = 1
@@ -95,18 +97,26 @@ def setup_logging(level: str) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> VirgoConfig:
+    from virgort.config import load_config
+
     return load_config(args.config, args.overrides)
+
+
+def check_robot_flag(robot: str) -> str:
+    """`--robot ID` checked as a robot id (UsageError naming the flag)."""
+    try:
+        return check_robot_id(robot)
+    except ValueError as exc:
+        raise UsageError(f"--robot (robot_id): {exc}", field="robot") from exc
 
 
 def robot_cfg(args: argparse.Namespace, robot: str | None) -> VirgoConfig:
     """The config from `args` for robot `robot` (None: the config's own robot_id)."""
+    from virgort.config import with_overrides
+
     cfg = config_from_args(args)
     if robot is not None:  # an empty id is an error, not the default robot
-        try:
-            check_robot_id(robot)
-        except ValueError as exc:
-            raise UsageError(f"--robot (robot_id): {exc}", field="robot") from exc
-        cfg = with_overrides(cfg, {"robot_id": robot})
+        cfg = with_overrides(cfg, {"robot_id": check_robot_flag(robot)})
     return cfg
 
 

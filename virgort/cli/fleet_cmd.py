@@ -15,8 +15,8 @@ import zenoh
 from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE
 from virgort.errors import CommandError, UsageError
 from virgort.transport import client
-from virgort.transport.commands import PRIORITY_VERBS
 from virgort.transport.keys import robot_chunk
+from virgort.transport.replies import PRIORITY_VERBS
 
 FLEET_VERBS = ("stop", "resume", "estop", "reset", "status")
 

@@ -1,7 +1,9 @@
 """`virgort` — one command, subcommands sharing config and logging options.
 
 Each subcommand lives in its own module under `virgort.cli` with a `register(sub,
-parents)` function that adds its parser and sets `func(args) -> int`.
+parents)` function that adds its parser and sets `func(args) -> int`. Only the chosen
+subcommand's module is imported (`virgort cmd` must not wait for the simulator's
+imports); the top-level help, or a word that is no subcommand, imports them all.
 """
 
 from __future__ import annotations
@@ -14,22 +16,25 @@ from virgort import __version__
 from virgort.cli.common import EXIT_USAGE, ArgumentParser, common_parser, setup_logging
 from virgort.errors import VirgortError
 
-# Modules that register subcommands, in help order.
-SUBCOMMAND_MODULES = [
-    "virgort.cli.config_cmd",
-    "virgort.cli.design",
-    "virgort.cli.scenario",
-    "virgort.cli.sim",
-    "virgort.cli.run",
-    "virgort.cli.cmd",
-    "virgort.cli.record",
-    "virgort.cli.router",
-    "virgort.cli.bridge",
-    "virgort.cli.replay",
-]
+# The module that registers each subcommand, in help order.
+SUBCOMMANDS = {
+    "config": "virgort.cli.config_cmd",
+    "design": "virgort.cli.design",
+    "scenario": "virgort.cli.scenario",
+    "sim": "virgort.cli.sim",
+    "run": "virgort.cli.run",
+    "cmd": "virgort.cli.cmd",
+    "watch": "virgort.cli.watch",
+    "record": "virgort.cli.record",
+    "router": "virgort.cli.router",
+    "bridge": "virgort.cli.bridge",
+    "replay": "virgort.cli.replay",
+}
+SUBCOMMAND_MODULES = list(SUBCOMMANDS.values())
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser; when `argv` starts with a subcommand's name, only that one's."""
     parser = ArgumentParser(
         prog="virgort",
         description="Runtime for VIRGO miniature spherical robots: magnetic obstacle "
@@ -38,13 +43,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"virgort {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     parents = [common_parser()]
-    for name in SUBCOMMAND_MODULES:
+    chosen = SUBCOMMANDS.get(argv[0]) if argv else None
+    for name in [chosen] if chosen else SUBCOMMAND_MODULES:
         importlib.import_module(name).register(sub, parents)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    if argv is None:
+        argv = sys.argv[1:]
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)

@@ -7,22 +7,13 @@ command replaces it at once, on the loop, and the commander task advances it.
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass
 
 from virgort.control.avoidance import Mode
+from virgort.messages import MissionOutcome as MissionOutcome  # moved there
 from virgort.messages import Pose
 from virgort.runtime import journal as jr
-
-
-class MissionOutcome(enum.StrEnum):
-    """Where a mission stands (a `str`, so the wire and `== "active"` keep working)."""
-
-    IDLE = "idle"  # no mission, or an empty one
-    ACTIVE = "active"
-    REACHED = "reached"  # the final waypoint reached
-    FAILED = "failed"  # the ball tumbled
 
 
 @dataclass(frozen=True, slots=True)

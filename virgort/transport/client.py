@@ -13,8 +13,8 @@ from typing import Any
 import zenoh
 
 from virgort.errors import CommandError
-from virgort.transport.commands import parse_reply
 from virgort.transport.keys import ALIVE_RUNTIME, CMD_PREFIX, ROOT, RobotKeys, robot_of
+from virgort.transport.replies import parse_reply
 
 
 def query_raw(session: zenoh.Session, key: str, payload: bytes | None,

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import logging
 import threading
 import time
@@ -31,14 +30,12 @@ from virgort.transport import codec
 from virgort.transport.codec import jsonable
 from virgort.transport.keys import VERB_RE, VERBS, RobotKeys, verb_of
 from virgort.transport.publisher import RuntimePublisher as RuntimePublisher  # moved there
+from virgort.transport.replies import PRIORITY_VERBS as PRIORITY_VERBS  # moved there
+from virgort.transport.replies import parse_reply as parse_reply
 
 log = logging.getLogger(__name__)
 
 MOTION_VERBS = frozenset({"goto", "waypoints", "resume"})
-# Stops never wait: past the rate limit and the in-flight cap, answered before any
-# queued ordinary command. Both are idempotent and cheap, so a flood of them only keeps
-# the robot stopped.
-PRIORITY_VERBS = frozenset({"estop", "stop"})
 MAX_IN_FLIGHT = 32  # ordinary commands handed to the loop and not yet answered
 
 
@@ -360,13 +357,3 @@ class CommandServer:
 def _estopped(target: CommandTarget) -> bool:
     return bool(target.status().get("estop"))
 
-
-def parse_reply(payload: bytes) -> dict:
-    """A command reply as a dict with `ok`; raises CommandError if it is not one."""
-    try:
-        data = json.loads(payload.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError) as exc:
-        raise CommandError("internal", f"reply is not JSON: {exc}") from exc
-    if not isinstance(data, dict) or not isinstance(data.get("ok"), bool):
-        raise CommandError("internal", "reply has no boolean 'ok'")
-    return data

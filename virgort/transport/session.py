@@ -8,20 +8,58 @@ endpoints. A config file loads first; virgort's settings and the flags override 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import re
 from collections.abc import Sequence
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import zenoh
 
-from virgort.config import ZenohConfig
 from virgort.errors import TransportError
 
+if TYPE_CHECKING:
+    from virgort.config import ZenohConfig
+
 log = logging.getLogger(__name__)
-_DEFAULTS = ZenohConfig()
 ZENOH_DATA_QUEUE = 2  # Zenoh's own default for transport/link/tx/queue/size/data
+
+
+@dataclass(frozen=True, slots=True)
+class ZenohSettings:
+    """The `[zenoh]` section as plain values, with the fields set on purpose
+    (`explicit`, which counts only over a `config_file`). What a session needs, built
+    without the config model (pydantic), so that `virgort cmd` and `virgort watch` start
+    fast. The defaults are `ZenohConfig`'s (tests/test_startup.py holds them equal)."""
+
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    discovery_endpoint: str = "tcp/127.0.0.1:7447"
+    multicast_scouting: bool = False
+    gossip_scouting: bool = True
+    lease_ms: int = 1000
+    tx_queue_batches: int = 16
+    config_file: str | None = None
+    explicit: frozenset[str] = frozenset()
+
+
+_DEFAULTS = ZenohSettings()
+FIELDS = tuple(f.name for f in dataclasses.fields(ZenohSettings) if f.name != "explicit")
+
+
+def _differing(zc: ZenohConfig | ZenohSettings) -> set[str]:
+    return {n for n in FIELDS if getattr(zc, n) != getattr(_DEFAULTS, n)}
+
+
+def settings_of(zc: ZenohConfig | ZenohSettings) -> ZenohSettings:
+    """`zc` as plain settings; a `ZenohConfig`'s explicit fields are those it was given."""
+    if isinstance(zc, ZenohSettings):
+        return zc
+    return ZenohSettings(**{n: getattr(zc, n) for n in FIELDS},
+                         explicit=frozenset(zc.model_fields_set))
 
 
 def _get(conf: zenoh.Config, key: str) -> Any:
@@ -46,8 +84,7 @@ def add_session_args(parser: argparse.ArgumentParser) -> None:
                    help="keep multicast scouting off (it is off unless the config enables it)")
 
 
-def zenoh_config_from_args(base: ZenohConfig, args: argparse.Namespace) -> ZenohConfig:
-    """`base` with whatever session flags were given on the command line."""
+def _flag_changes(args: argparse.Namespace) -> dict[str, Any]:
     changes: dict[str, Any] = {}
     if getattr(args, "mode", None):
         changes["mode"] = args.mode
@@ -59,13 +96,28 @@ def zenoh_config_from_args(base: ZenohConfig, args: argparse.Namespace) -> Zenoh
         changes["config_file"] = args.zenoh_config
     if getattr(args, "no_multicast_scouting", False):
         changes["multicast_scouting"] = False
+    return changes
+
+
+def zenoh_config_from_args(base: ZenohConfig, args: argparse.Namespace) -> ZenohConfig:
+    """`base` with whatever session flags were given on the command line."""
+    from virgort.config import ZenohConfig
+
     # Rebuilt so that "set" means set on purpose: what differs from the built-in defaults
     # (TOML, --set) plus every flag given, even one equal to a default (--mode peer over
     # a client file). A config that went through a --set has all its fields marked set.
-    data = {n: getattr(base, n) for n in type(base).model_fields
-            if getattr(base, n) != getattr(_DEFAULTS, n)}
-    data.update(changes)
+    data = {n: getattr(base, n) for n in _differing(base)}
+    data.update(_flag_changes(args))
     return ZenohConfig.model_validate(data)
+
+
+def settings_from_args(base: ZenohConfig | ZenohSettings,
+                       args: argparse.Namespace) -> ZenohSettings:
+    """`zenoh_config_from_args` without the config model: the same values and the same
+    fields set on purpose (what differs from the defaults, and every flag given)."""
+    changes = _flag_changes(args)
+    values = {n: getattr(base, n) for n in FIELDS} | changes
+    return ZenohSettings(**values, explicit=frozenset(_differing(base) | set(changes)))
 
 
 def _insert(conf: zenoh.Config, key: str, value: Any) -> None:
@@ -86,12 +138,13 @@ def _zenoh_words(exc: BaseException) -> str:
 
 
 def build_zenoh_config(
-    zc: ZenohConfig,
+    zc: ZenohConfig | ZenohSettings,
     *,
     listen: Sequence[str] | None = None,
     connect: Sequence[str] | None = None,
 ) -> zenoh.Config:
     """A zenoh.Config for `zc`; `listen`/`connect` (when given) replace zc's endpoints."""
+    zc = settings_of(zc)
     if zc.config_file:
         try:
             conf = zenoh.Config.from_file(zc.config_file)
@@ -102,10 +155,10 @@ def build_zenoh_config(
     # Over a file, only what was set explicitly (flags, --set, TOML) overrides it (see
     # `zenoh_config_from_args`; a config with every field marked set, as any re-validated
     # one is, counts only what differs from the defaults).
-    fields = set(type(zc).model_fields)
-    explicit = zc.model_fields_set if zc.config_file else fields
+    fields = set(FIELDS)
+    explicit = set(zc.explicit) if zc.config_file else fields
     if explicit == fields and zc.config_file:
-        explicit = {n for n in fields if getattr(zc, n) != getattr(_DEFAULTS, n)}
+        explicit = _differing(zc)
     if "mode" in explicit:
         _insert(conf, "mode", zc.mode)
     lis = list(listen if listen is not None else zc.listen)
@@ -189,7 +242,7 @@ def _open(conf: zenoh.Config) -> zenoh.Session:
         raise TransportError(explain_open_error(conf, exc)) from exc
 
 
-def open_session(zc: ZenohConfig) -> zenoh.Session:
+def open_session(zc: ZenohConfig | ZenohSettings) -> zenoh.Session:
     """Open a session. With no endpoints anywhere (no flags, no file), the first process
     on the machine takes `discovery_endpoint` and later ones connect to it: processes
     find each other with every packet on loopback and no multicast."""
@@ -225,6 +278,8 @@ def free_tcp_port() -> int:
 
 def loopback_pair(port: int, **changes: Any) -> tuple[ZenohConfig, ZenohConfig]:
     """Two peer configs on 127.0.0.1: the first listens on `port`, the second connects."""
+    from virgort.config import ZenohConfig
+
     hub = f"tcp/127.0.0.1:{port}"
     a = ZenohConfig(listen=(hub,), **changes)
     b = ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,), **changes)
