@@ -4,7 +4,6 @@ magnetics model nor matplotlib before they talk to Zenoh (`python -X importtime`
 
 from __future__ import annotations
 
-import dataclasses
 import subprocess
 import sys
 
@@ -81,7 +80,7 @@ def test_plain_settings_equal_the_config_model_defaults() -> None:
     from virgort.transport.session import ZenohSettings
 
     cfg = VirgoConfig()
-    plain = dataclasses.asdict(ZenohSettings())
+    plain = ZenohSettings()._asdict()
     plain.pop("explicit")
     assert plain == cfg.zenoh.model_dump()
     assert cfg.robot_id == remote.DEFAULT_ROBOT_ID

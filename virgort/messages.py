@@ -7,7 +7,6 @@ per-stream sequence number. These types depend on nothing else in virgort.
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass, field
 
 
@@ -76,12 +75,3 @@ class PlantStatus:
     watchdog_stopped: bool = False
     faults: tuple[str, ...] = ()
     counters: dict[str, int] = field(default_factory=dict)
-
-
-class MissionOutcome(enum.StrEnum):
-    """Where a mission stands (a `str`, so the wire and `== "active"` keep working)."""
-
-    IDLE = "idle"  # no mission, or an empty one
-    ACTIVE = "active"
-    REACHED = "reached"  # the final waypoint reached
-    FAILED = "failed"  # the ball tumbled

@@ -16,7 +16,7 @@ from virgort.cli import fleet_cmd
 from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE
 from virgort.cli.remote import remote_from_args
 from virgort.errors import CommandError, UsageError
-from virgort.messages import MissionOutcome
+from virgort.outcome import MissionOutcome
 from virgort.transport import client
 from virgort.transport.keys import VERB_RE, VERBS
 from virgort.transport.replies import PRIORITY_VERBS

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import math
 import sys
 from collections.abc import Callable
@@ -89,6 +88,14 @@ def common_parser() -> argparse.ArgumentParser:
 
 
 def setup_logging(level: str) -> None:
+    """Log to stderr at `level`, if logging is in use: when a level other than the
+    default is asked for, or the chosen subcommand imported `logging` (every one but
+    `cmd` and `watch`, which log nothing at the default level and start faster without
+    it)."""
+    if level == "warning" and "logging" not in sys.modules:
+        return
+    import logging
+
     logging.basicConfig(
         level=getattr(logging, level.upper()),
         stream=sys.stderr,

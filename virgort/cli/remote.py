@@ -11,7 +11,7 @@ built-in defaults below (the model's own, tests/test_startup.py) and the flags s
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from virgort.cli.common import check_robot_flag, robot_cfg
 from virgort.transport.session import ZenohSettings, settings_from_args
@@ -20,8 +20,7 @@ DEFAULT_ROBOT_ID = "r1"  # VirgoConfig.robot_id
 DEFAULT_REPLY_TIMEOUT_S = 3.0  # CommandsConfig.reply_timeout_s
 
 
-@dataclass(frozen=True, slots=True)
-class Remote:
+class Remote(NamedTuple):
     """The robot to talk to and how to reach it."""
 
     robot_id: str

@@ -11,8 +11,8 @@ import math
 from dataclasses import dataclass
 
 from virgort.control.avoidance import Mode
-from virgort.messages import MissionOutcome as MissionOutcome  # moved there
 from virgort.messages import Pose
+from virgort.outcome import MissionOutcome as MissionOutcome  # moved there
 from virgort.runtime import journal as jr
 
 

@@ -78,13 +78,16 @@ def call(session: zenoh.Session, robot_id: str, verb: str, body: Any = None, *,
 
     An empty answer that comes back at once means the query reached no one: on a
     session opened moments ago the routes are still forming, so it is asked again
-    (every 50 ms) until `timeout_s`. An empty answer after the full wait is not retried
-    (it may have been delivered). Raises CommandError("internal") if no reply comes
-    (no robot, or access denied)."""
+    (after 2 ms, then twice as long each time up to 50 ms: the routes of a fresh session
+    usually form within a few ms, and `virgort cmd` should not wait longer) until
+    `timeout_s`. An empty answer after the full wait is not retried (it may have been
+    delivered). Raises CommandError("internal") if no reply comes (no robot, or access
+    denied)."""
     key = RobotKeys(robot_id).cmd(verb)
     payload = raw if raw is not None else _payload(body)
     t0 = time.monotonic()
     deadline = t0 + timeout_s
+    pause = 0.002
     while True:
         asked = time.monotonic()
         left = deadline - asked
@@ -92,10 +95,11 @@ def call(session: zenoh.Session, robot_id: str, verb: str, body: Any = None, *,
         if replies:
             return parse_reply(replies[0])
         now = time.monotonic()
-        if now - asked >= 0.5 * left or now + 0.05 >= deadline:
+        if now - asked >= 0.5 * left or now + pause >= deadline:
             raise CommandError("internal", f"no reply from {key} after {now - t0:.1f} s "
                                "(runtime not running, or access denied)")
-        time.sleep(0.05)
+        time.sleep(pause)
+        pause = min(0.05, 2 * pause)
 
 
 def data_or_raise(reply: dict) -> Any:

@@ -7,7 +7,6 @@ from here, so the sim, the serial bridge, the runtime and the operator client ag
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
 
 ROOT = "virgo"
 
@@ -49,14 +48,27 @@ def check_robot_id(robot_id: str) -> str:
     return robot_id
 
 
-@dataclass(frozen=True, slots=True)
 class RobotKeys:
-    """All the keys of one robot."""
+    """All the keys of one robot (immutable, compared by robot id). A plain class, not a
+    dataclass: `dataclasses` imports `inspect`, a sixth of `virgort cmd`'s start-up."""
 
+    __slots__ = ("robot_id",)
     robot_id: str
 
-    def __post_init__(self) -> None:
-        check_robot_id(self.robot_id)
+    def __init__(self, robot_id: str) -> None:
+        object.__setattr__(self, "robot_id", check_robot_id(robot_id))
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"RobotKeys is immutable: cannot assign to {name!r}")
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is RobotKeys and other.robot_id == self.robot_id
+
+    def __hash__(self) -> int:
+        return hash((RobotKeys, self.robot_id))
+
+    def __repr__(self) -> str:
+        return f"RobotKeys(robot_id={self.robot_id!r})"
 
     @property
     def base(self) -> str:

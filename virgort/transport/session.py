@@ -8,13 +8,11 @@ endpoints. A config file loads first; virgort's settings and the flags override 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import logging
 import re
+import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import zenoh
 
@@ -23,16 +21,15 @@ from virgort.errors import TransportError
 if TYPE_CHECKING:
     from virgort.config import ZenohConfig
 
-log = logging.getLogger(__name__)
 ZENOH_DATA_QUEUE = 2  # Zenoh's own default for transport/link/tx/queue/size/data
 
 
-@dataclass(frozen=True, slots=True)
-class ZenohSettings:
+class ZenohSettings(NamedTuple):
     """The `[zenoh]` section as plain values, with the fields set on purpose
     (`explicit`, which counts only over a `config_file`). What a session needs, built
     without the config model (pydantic), so that `virgort cmd` and `virgort watch` start
-    fast. The defaults are `ZenohConfig`'s (tests/test_startup.py holds them equal)."""
+    fast (a NamedTuple: `dataclasses` alone would add a sixth to that start-up). The
+    defaults are `ZenohConfig`'s (tests/test_startup.py holds them equal)."""
 
     mode: str = "peer"
     connect: tuple[str, ...] = ()
@@ -47,7 +44,7 @@ class ZenohSettings:
 
 
 _DEFAULTS = ZenohSettings()
-FIELDS = tuple(f.name for f in dataclasses.fields(ZenohSettings) if f.name != "explicit")
+FIELDS = tuple(n for n in ZenohSettings._fields if n != "explicit")
 
 
 def _differing(zc: ZenohConfig | ZenohSettings) -> set[str]:
@@ -242,6 +239,15 @@ def _open(conf: zenoh.Config) -> zenoh.Session:
         raise TransportError(explain_open_error(conf, exc)) from exc
 
 
+def _info(msg: str, *args: object) -> None:
+    """Log at info level if logging is in use. Importing `logging` costs `virgort cmd` a
+    tenth of its start-up, and unless something set logging up an info line goes
+    nowhere anyway."""
+    logging = sys.modules.get("logging")
+    if logging is not None:
+        logging.getLogger(__name__).info(msg, *args)
+
+
 def open_session(zc: ZenohConfig | ZenohSettings) -> zenoh.Session:
     """Open a session. With no endpoints anywhere (no flags, no file), the first process
     on the machine takes `discovery_endpoint` and later ones connect to it: processes
@@ -258,10 +264,10 @@ def open_session(zc: ZenohConfig | ZenohSettings) -> zenoh.Session:
         return _open(build_zenoh_config(zc, listen=[], connect=[hub]))
     try:
         session = zenoh.open(build_zenoh_config(zc, listen=[hub], connect=[]))
-        log.info("zenoh: listening on %s (discovery endpoint)", hub)
+        _info("zenoh: listening on %s (discovery endpoint)", hub)
         return session
     except Exception as exc:  # most likely: another virgort process already holds it
-        log.info("zenoh: %s taken (%s); connecting to it", hub, str(exc).split(" at ")[0])
+        _info("zenoh: %s taken (%s); connecting to it", hub, str(exc).split(" at ")[0])
     host = hub.split("/", 1)[1].rsplit(":", 1)[0] if "/" in hub else "127.0.0.1"
     proto = hub.split("/", 1)[0] if "/" in hub else "tcp"
     return _open(build_zenoh_config(zc, listen=[f"{proto}/{host}:0"], connect=[hub]))
