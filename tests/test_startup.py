@@ -85,3 +85,19 @@ def test_plain_settings_equal_the_config_model_defaults() -> None:
     assert plain == cfg.zenoh.model_dump()
     assert cfg.robot_id == remote.DEFAULT_ROBOT_ID
     assert cfg.commands.reply_timeout_s == remote.DEFAULT_REPLY_TIMEOUT_S
+
+
+def test_every_subcommand_is_mapped_to_the_module_that_registers_it() -> None:
+    """The lazy dispatch knows every subcommand: the full parser's are exactly the
+    table's, and each name's module alone registers it."""
+    import argparse
+
+    from virgort.cli.main import SUBCOMMANDS, build_parser
+
+    def names(parser: argparse.ArgumentParser) -> set[str]:
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        return set(sub.choices)
+
+    assert names(build_parser()) == set(SUBCOMMANDS)
+    for name in SUBCOMMANDS:
+        assert name in names(build_parser([name])), name

@@ -16,21 +16,25 @@ from virgort import __version__
 from virgort.cli.common import EXIT_USAGE, ArgumentParser, common_parser, setup_logging
 from virgort.errors import VirgortError
 
-# The module that registers each subcommand, in help order.
+# The module that registers each subcommand (some register several), in help order.
 SUBCOMMANDS = {
     "config": "virgort.cli.config_cmd",
     "design": "virgort.cli.design",
     "scenario": "virgort.cli.scenario",
+    "batch": "virgort.cli.scenario",
+    "demo": "virgort.cli.scenario",
     "sim": "virgort.cli.sim",
     "run": "virgort.cli.run",
     "cmd": "virgort.cli.cmd",
     "watch": "virgort.cli.watch",
     "record": "virgort.cli.record",
+    "view": "virgort.cli.record",
     "router": "virgort.cli.router",
     "bridge": "virgort.cli.bridge",
     "replay": "virgort.cli.replay",
+    "plot": "virgort.cli.replay",
 }
-SUBCOMMAND_MODULES = list(SUBCOMMANDS.values())
+SUBCOMMAND_MODULES = list(dict.fromkeys(SUBCOMMANDS.values()))
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:

@@ -89,6 +89,10 @@ def _num(x: Any, fmt: str) -> str:
     return format(x, fmt) if isinstance(x, (int, float)) and math.isfinite(x) else "?"
 
 
+def _yes(flag: Any) -> str:
+    return {True: "yes", False: "no"}.get(flag, "?") if isinstance(flag, bool) else "?"
+
+
 def human(robot: str, stream: str, d: dict[str, Any]) -> str:
     """One line for a person (cm and degrees only here, each with its unit)."""
     if stream == "pose":
@@ -100,7 +104,7 @@ def human(robot: str, stream: str, d: dict[str, Any]) -> str:
     m, p = (v if isinstance(v := d.get(k), dict) else {} for k in ("mission", "pose"))
     return (f"{robot} status: mode {d.get('mode')}, mission {m.get('id')} {m.get('state')}, "
             f"at ({_num(p.get('x_m'), '.3f')}, {_num(p.get('y_m'), '.3f')}) m, "
-            f"yaw {_num(p.get('yaw_deg'), '.1f')}°, estop {d.get('estop')}, "
+            f"yaw {_num(p.get('yaw_deg'), '.1f')}°, estop {_yes(d.get('estop'))}, "
             f"safe_stop {d.get('safe_stop') or '-'}")
 
 
