@@ -31,6 +31,7 @@ def _sections() -> dict[str, Callable[[bool], dict[str, Any]]]:
         recording,
         serial_bench,
         simspeed,
+        startup,
         stop_latency,
     )
 
@@ -44,6 +45,7 @@ def _sections() -> dict[str, Callable[[bool], dict[str, Any]]]:
         "fleet": loops.fleet,
         "serial": serial_bench.run,
         "recording": recording.run,
+        "startup": startup.run,
     }
 
 
@@ -201,6 +203,14 @@ def table(res: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
             rows.append((f"serial {name}: wheels → moving pose round trip p50 / p99, ms",
                          f"{_f(v['round_trip']['p50_ms'])} / {_f(v['round_trip']['p99_ms'])}",
                          f"{_f(1e3 / v['offered_hz']['odom'])} (one odom period)", "", ""))
+    su = res.get("startup")
+    if su:
+        rows.append((f"`virgort cmd --robot r1 status` wall time, median of {su['cmd_status']['n']}"
+                     ", ms", _f(1e3 * su["cmd_status"]["median_s"], 0),
+                     f"{_f(1e3 * su['import_zenoh']['median_s'], 0)} "
+                     "(`python -c \"import zenoh\"`)", _ratio(su["cmd_status"]["median_s"],
+                                                           su["import_zenoh"]["median_s"]),
+                     "≤ 3×"))
     return rows
 
 

@@ -12,7 +12,7 @@ import pytest
 pytestmark = [pytest.mark.slow, pytest.mark.zenoh, pytest.mark.hil]
 
 SECTIONS = ("loop_timing", "stop_latency", "estop_flood", "simulation", "magnetics",
-            "codecs", "fleet", "serial")
+            "codecs", "fleet", "serial", "startup")
 
 
 def _numbers(obj: object) -> list[float]:
