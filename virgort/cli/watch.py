@@ -151,7 +151,10 @@ def cmd_watch(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     pose_hz = args.pose_hz if args.pose_hz is not None else (0.0 if args.json else HUMAN_POSE_HZ)
     stop = threading.Event()
-    old = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # Ctrl-C and SIGTERM end a watch normally. Set here, not left to Python's default,
+    # so that SIGINT works in a child of a shell's background job too (inherited ignored).
+    old = {sig: signal.signal(sig, lambda *_: stop.set())
+           for sig in (signal.SIGINT, signal.SIGTERM)}
     feed = _Feed()
     try:
         with open_session(remote.zenoh) as session:
@@ -159,9 +162,10 @@ def cmd_watch(args: argparse.Namespace) -> int:
                 session.declare_subscriber(f"{ROOT}/{chunk}/{STREAMS[s]}", feed.handler(s))
             _print_until(feed, stop, args, pose_hz)
     except KeyboardInterrupt:
-        pass  # Ctrl-C is how a watch ends
+        pass  # a Ctrl-C before the handlers were set
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
     if feed.dropped or feed.undecodable:
         sys.stderr.write(f"virgort watch: {feed.dropped} samples dropped (output too slow), "
                          f"{feed.undecodable} undecodable\n")
