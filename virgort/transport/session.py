@@ -9,19 +9,54 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import re
+import sys
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import zenoh
 
-from virgort.config import ZenohConfig
 from virgort.errors import TransportError
 
-log = logging.getLogger(__name__)
-_DEFAULTS = ZenohConfig()
+if TYPE_CHECKING:
+    from virgort.config import ZenohConfig
+
 ZENOH_DATA_QUEUE = 2  # Zenoh's own default for transport/link/tx/queue/size/data
+
+
+class ZenohSettings(NamedTuple):
+    """The `[zenoh]` section as plain values, with the fields set on purpose
+    (`explicit`, which counts only over a `config_file`). What a session needs, built
+    without the config model (pydantic), so that `virgort cmd` and `virgort watch` start
+    fast (a NamedTuple: `dataclasses` alone would add a sixth to that start-up). The
+    defaults are `ZenohConfig`'s (tests/test_startup.py holds them equal)."""
+
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    discovery_endpoint: str = "tcp/127.0.0.1:7447"
+    multicast_scouting: bool = False
+    gossip_scouting: bool = True
+    lease_ms: int = 1000
+    tx_queue_batches: int = 16
+    config_file: str | None = None
+    explicit: frozenset[str] = frozenset()
+
+
+_DEFAULTS = ZenohSettings()
+FIELDS = tuple(n for n in ZenohSettings._fields if n != "explicit")
+
+
+def _differing(zc: ZenohConfig | ZenohSettings) -> set[str]:
+    return {n for n in FIELDS if getattr(zc, n) != getattr(_DEFAULTS, n)}
+
+
+def settings_of(zc: ZenohConfig | ZenohSettings) -> ZenohSettings:
+    """`zc` as plain settings; a `ZenohConfig`'s explicit fields are those it was given."""
+    if isinstance(zc, ZenohSettings):
+        return zc
+    return ZenohSettings(**{n: getattr(zc, n) for n in FIELDS},
+                         explicit=frozenset(zc.model_fields_set))
 
 
 def _get(conf: zenoh.Config, key: str) -> Any:
@@ -46,8 +81,7 @@ def add_session_args(parser: argparse.ArgumentParser) -> None:
                    help="keep multicast scouting off (it is off unless the config enables it)")
 
 
-def zenoh_config_from_args(base: ZenohConfig, args: argparse.Namespace) -> ZenohConfig:
-    """`base` with whatever session flags were given on the command line."""
+def _flag_changes(args: argparse.Namespace) -> dict[str, Any]:
     changes: dict[str, Any] = {}
     if getattr(args, "mode", None):
         changes["mode"] = args.mode
@@ -59,13 +93,28 @@ def zenoh_config_from_args(base: ZenohConfig, args: argparse.Namespace) -> Zenoh
         changes["config_file"] = args.zenoh_config
     if getattr(args, "no_multicast_scouting", False):
         changes["multicast_scouting"] = False
+    return changes
+
+
+def zenoh_config_from_args(base: ZenohConfig, args: argparse.Namespace) -> ZenohConfig:
+    """`base` with whatever session flags were given on the command line."""
+    from virgort.config import ZenohConfig
+
     # Rebuilt so that "set" means set on purpose: what differs from the built-in defaults
     # (TOML, --set) plus every flag given, even one equal to a default (--mode peer over
     # a client file). A config that went through a --set has all its fields marked set.
-    data = {n: getattr(base, n) for n in type(base).model_fields
-            if getattr(base, n) != getattr(_DEFAULTS, n)}
-    data.update(changes)
+    data = {n: getattr(base, n) for n in _differing(base)}
+    data.update(_flag_changes(args))
     return ZenohConfig.model_validate(data)
+
+
+def settings_from_args(base: ZenohConfig | ZenohSettings,
+                       args: argparse.Namespace) -> ZenohSettings:
+    """`zenoh_config_from_args` without the config model: the same values and the same
+    fields set on purpose (what differs from the defaults, and every flag given)."""
+    changes = _flag_changes(args)
+    values = {n: getattr(base, n) for n in FIELDS} | changes
+    return ZenohSettings(**values, explicit=frozenset(_differing(base) | set(changes)))
 
 
 def _insert(conf: zenoh.Config, key: str, value: Any) -> None:
@@ -86,12 +135,13 @@ def _zenoh_words(exc: BaseException) -> str:
 
 
 def build_zenoh_config(
-    zc: ZenohConfig,
+    zc: ZenohConfig | ZenohSettings,
     *,
     listen: Sequence[str] | None = None,
     connect: Sequence[str] | None = None,
 ) -> zenoh.Config:
     """A zenoh.Config for `zc`; `listen`/`connect` (when given) replace zc's endpoints."""
+    zc = settings_of(zc)
     if zc.config_file:
         try:
             conf = zenoh.Config.from_file(zc.config_file)
@@ -102,10 +152,10 @@ def build_zenoh_config(
     # Over a file, only what was set explicitly (flags, --set, TOML) overrides it (see
     # `zenoh_config_from_args`; a config with every field marked set, as any re-validated
     # one is, counts only what differs from the defaults).
-    fields = set(type(zc).model_fields)
-    explicit = zc.model_fields_set if zc.config_file else fields
+    fields = set(FIELDS)
+    explicit = set(zc.explicit) if zc.config_file else fields
     if explicit == fields and zc.config_file:
-        explicit = {n for n in fields if getattr(zc, n) != getattr(_DEFAULTS, n)}
+        explicit = _differing(zc)
     if "mode" in explicit:
         _insert(conf, "mode", zc.mode)
     lis = list(listen if listen is not None else zc.listen)
@@ -189,7 +239,16 @@ def _open(conf: zenoh.Config) -> zenoh.Session:
         raise TransportError(explain_open_error(conf, exc)) from exc
 
 
-def open_session(zc: ZenohConfig) -> zenoh.Session:
+def _info(msg: str, *args: object) -> None:
+    """Log at info level if logging is in use. Importing `logging` costs `virgort cmd` a
+    tenth of its start-up, and unless something set logging up an info line goes
+    nowhere anyway."""
+    logging = sys.modules.get("logging")
+    if logging is not None:
+        logging.getLogger(__name__).info(msg, *args)
+
+
+def open_session(zc: ZenohConfig | ZenohSettings) -> zenoh.Session:
     """Open a session. With no endpoints anywhere (no flags, no file), the first process
     on the machine takes `discovery_endpoint` and later ones connect to it: processes
     find each other with every packet on loopback and no multicast."""
@@ -205,10 +264,10 @@ def open_session(zc: ZenohConfig) -> zenoh.Session:
         return _open(build_zenoh_config(zc, listen=[], connect=[hub]))
     try:
         session = zenoh.open(build_zenoh_config(zc, listen=[hub], connect=[]))
-        log.info("zenoh: listening on %s (discovery endpoint)", hub)
+        _info("zenoh: listening on %s (discovery endpoint)", hub)
         return session
     except Exception as exc:  # most likely: another virgort process already holds it
-        log.info("zenoh: %s taken (%s); connecting to it", hub, str(exc).split(" at ")[0])
+        _info("zenoh: %s taken (%s); connecting to it", hub, str(exc).split(" at ")[0])
     host = hub.split("/", 1)[1].rsplit(":", 1)[0] if "/" in hub else "127.0.0.1"
     proto = hub.split("/", 1)[0] if "/" in hub else "tcp"
     return _open(build_zenoh_config(zc, listen=[f"{proto}/{host}:0"], connect=[hub]))
@@ -225,6 +284,8 @@ def free_tcp_port() -> int:
 
 def loopback_pair(port: int, **changes: Any) -> tuple[ZenohConfig, ZenohConfig]:
     """Two peer configs on 127.0.0.1: the first listens on `port`, the second connects."""
+    from virgort.config import ZenohConfig
+
     hub = f"tcp/127.0.0.1:{port}"
     a = ZenohConfig(listen=(hub,), **changes)
     b = ZenohConfig(listen=("tcp/127.0.0.1:0",), connect=(hub,), **changes)
