@@ -102,7 +102,8 @@ async def serve_robot(session: zenoh.Session, cfg: VirgoConfig, stop: asyncio.Ev
     async with contextlib.AsyncExitStack() as stack:  # closed in reverse: server, pub, plant
         plant: Plant = await stack.enter_async_context(
             ZenohPlant(session, rid, on_link_change=on_link,
-                       max_unacked_s=cfg.safety.link_max_age_s))
+                       max_unacked_s=cfg.safety.link_max_age_s,
+                       neighbours=cfg.right_of_way.enabled))
         tap = None
         if rec is not None:
             from virgort.record.tap import RuntimeTap

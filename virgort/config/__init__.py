@@ -18,7 +18,7 @@ The package, by concept:
 - `base`: `Section` (the base of every section), `CrossFieldError`, the shared limits;
 - `robot`: `RobotConfig`, `MagnetsConfig`, `DetectorConfig`;
 - `control`: `RatesConfig`, `ControllerConfig`, `AvoidanceConfig`, `DrivetrainConfig`,
-  `SafetyConfig`;
+  `SafetyConfig`, `RightOfWayConfig`;
 - `plant`: `SimConfig`, `ZenohConfig`, `CommandsConfig`, `SerialConfig`;
 - `model`: `VirgoConfig` and its cross-section checks;
 - `loading`: reading TOML, `--set` overrides, strict validation, error messages;
@@ -33,6 +33,7 @@ from virgort.config.control import (
     ControllerConfig,
     DrivetrainConfig,
     RatesConfig,
+    RightOfWayConfig,
     SafetyConfig,
 )
 from virgort.config.loading import (
@@ -62,6 +63,7 @@ __all__ = [
     "DrivetrainConfig",
     "MagnetsConfig",
     "RatesConfig",
+    "RightOfWayConfig",
     "RobotConfig",
     "SafetyConfig",
     "Section",

@@ -154,3 +154,22 @@ class SafetyConfig(Section):
         1.0, ge=0,
         description="After a stale-input stop, inputs must be fresh this long to resume, s.",
     )
+
+
+class RightOfWayConfig(Section):
+    """Robots that meet: who yields, from the neighbours' poses (docs/control.md,
+    "Right of way"). Off, robots meet each other by magnetic stop-turn-go alone."""
+
+    enabled: bool = Field(True, description="Follow the neighbours' poses and yield by the rule.")
+    neighbour_max_age_s: float = Field(
+        0.5, gt=0, le=5.0,
+        description="A neighbour's pose older than this is unknown (left out), s.",
+    )
+    range_m: float = Field(0.5, gt=0, le=5.0, description="Neighbours farther are ignored, m.")
+    safe_distance_m: float = Field(
+        0.12, gt=0, le=1.0,
+        description="A closest approach (centres) nearer than this is a conflict, m.",
+    )
+    horizon_s: float = Field(
+        6.0, gt=0, le=60.0, description="Conflicts further ahead in time are ignored, s."
+    )

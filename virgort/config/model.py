@@ -10,6 +10,7 @@ from virgort.config.control import (
     ControllerConfig,
     DrivetrainConfig,
     RatesConfig,
+    RightOfWayConfig,
     SafetyConfig,
 )
 from virgort.config.plant import CommandsConfig, SerialConfig, SimConfig, ZenohConfig
@@ -28,6 +29,7 @@ class VirgoConfig(Section):
     avoidance: AvoidanceConfig = AvoidanceConfig()
     drivetrain: DrivetrainConfig = DrivetrainConfig()
     safety: SafetyConfig = SafetyConfig()
+    right_of_way: RightOfWayConfig = RightOfWayConfig()
     sim: SimConfig = SimConfig()
     zenoh: ZenohConfig = ZenohConfig()
     commands: CommandsConfig = CommandsConfig()

@@ -40,6 +40,7 @@ class EventType(enum.StrEnum):
     WAYPOINT_REACHED = "waypoint_reached"
     SAFE_STOP = "safe_stop"
     RECOVERED = "recovered"
+    RIGHT_OF_WAY = "right_of_way"
 
 
 class _Event:
@@ -141,6 +142,17 @@ class Recovered(_Event):
 
 
 @dataclass(frozen=True, slots=True)
+class RightOfWay(_Event):
+    """The robot's duty toward a neighbour changed (`give_way:r2`, `keep_right:r3`;
+    None: it stands on), with the duty before."""
+
+    kind: ClassVar[EventType] = EventType.RIGHT_OF_WAY
+    t: float
+    duty: str | None
+    was: str | None
+
+
+@dataclass(frozen=True, slots=True)
 class TransitionEvent(_Event):
     """A change of the protocol's mode (`avoidance.Transition`), stamped when logged."""
 
@@ -161,7 +173,7 @@ class TransitionEvent(_Event):
 
 Event = (Stopped | Resumed | Estopped | Reset | ConfigChanged | MissionStarted
          | MissionFailed | MissionReached | WaypointReached | SafeStopped | Recovered
-         | TransitionEvent)
+         | RightOfWay | TransitionEvent)
 
 
 @dataclass(frozen=True, slots=True)

@@ -10,6 +10,7 @@ from typing import Any
 from virgort.config import VirgoConfig, with_overrides
 from virgort.control.avoidance import AvoidParams
 from virgort.errors import ConfigError
+from virgort.runtime.neighbours import RightOfWay
 from virgort.runtime.safety import SafetyLimits
 
 RUNTIME_PARAMS = (
@@ -33,13 +34,15 @@ class Tuning:
     avoid: AvoidParams
     safety: SafetyLimits
     frontal: float  # rad, the detector's frontal half-sector (re-arming under a flag)
+    right_of_way: RightOfWay | None  # None: off (robots meet by magnetic stop-turn-go)
 
     @classmethod
     def of(cls, cfg: VirgoConfig) -> Tuning:
         """Raises ConfigError when the protocol's parameters reject a combination."""
         avoid = AvoidParams.from_config(cfg.avoidance, cfg.controller, cfg.robot, cfg.drivetrain)
         return cls(cfg, avoid, SafetyLimits.from_config(cfg),
-                   math.radians(cfg.detector.frontal_sector_deg))
+                   math.radians(cfg.detector.frontal_sector_deg),
+                   RightOfWay.of(cfg.robot_id, cfg.right_of_way, cfg.controller.cruise_speed_mps))
 
 
 def get_params(cfg: VirgoConfig) -> dict[str, Any]:

@@ -14,6 +14,7 @@ from typing import Protocol
 from virgort.messages import MagSample, PlantStatus, Pose, WheelCommand
 from virgort.runtime.channels import Latest
 from virgort.runtime.clock import Clock
+from virgort.runtime.neighbours import Neighbours
 
 
 @dataclass
@@ -24,10 +25,12 @@ class PlantPorts:
     mag: Latest[MagSample]
     pose: Latest[Pose]
     status: Latest[PlantStatus]
+    neighbours: Neighbours  # the other robots' latest poses (plants that know them)
 
     @classmethod
     def create(cls, clock: Clock) -> PlantPorts:
-        return cls(Latest("mag", clock), Latest("pose", clock), Latest("plant_status", clock))
+        return cls(Latest("mag", clock), Latest("pose", clock), Latest("plant_status", clock),
+                   Neighbours(clock))
 
 
 class Plant(Protocol):

@@ -32,6 +32,7 @@ from virgort.detector import Detector
 from virgort.messages import Detection, MagSample, Pose
 from virgort.runtime import journal as jr
 from virgort.runtime import mission as ms
+from virgort.runtime import neighbours as nb
 from virgort.runtime import safety as sf
 from virgort.runtime.channels import Latest, Stamped
 from virgort.runtime.clock import Clock
@@ -202,9 +203,8 @@ class Runtime:
         sf.refuse_motion(self.latches, self.hold_reason())
 
     def estop(self) -> None:
-        """Latched emergency stop: the wheels go to zero now, from the caller's context, as
-        fast as the ball allows without tumbling (the worse outcome): at or below the
-        stability speed at once (the motors' own limit); above it, a braking ramp."""
+        """Latched emergency stop: wheels to zero now, from the caller's context, as fast as
+        the ball allows without tumbling: at or below the stability speed at once, else a ramp."""
         self.latches = replace(self.latches, estop=True)
         dt = self.drivetrain
         stop = av.WheelTarget(0.0, 0.0, estop_decel(dt.state, dt.limits), "estop")
@@ -234,8 +234,7 @@ class Runtime:
         self.journal.emit(jr.ConfigChanged(self.clock.now(), changes))
         return self.get_params()
 
-    def reset_stats(self) -> None:
-        """Start every task's timing statistics afresh."""
+    def reset_stats(self) -> None:  # every task's timing statistics afresh
         for s in self.stats.values():
             s.reset()
 
@@ -271,7 +270,7 @@ class Runtime:
             tasks={k: s.summary(max_stale_cycles=int(s.rate_hz)).as_dict()
                    for k, s in self.stats.items()},
             channels={c.name: asdict(c.statistics()) for c in channels},
-        )
+            right_of_way=nb.duty_of(self.links.wheels.peek()))
 
     def _avoid_state(self) -> av.AvoidState:
         item = self.links.avoid.peek()
@@ -365,7 +364,8 @@ class Runtime:
             self.journal.transition(self.clock.now(), ev)
         if new is not state:
             self.links.avoid.send(new)
-        return out
+        return nb.yielded(self._tuning.right_of_way, self.ports.neighbours, now, pose, state.mode,
+                          out, self.p, self.links.wheels.peek(), self.journal)  # who gives way
 
     def _assess(self, now: float, pose: Stamped[Pose] | None, mag: Stamped[MagSample] | None,
                 goal: Stamped[Goal | None] | None) -> None:

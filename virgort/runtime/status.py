@@ -73,6 +73,7 @@ class RuntimeStatus:
     plant: PlantStatus | None
     tasks: Mapping[str, Any]
     channels: Mapping[str, Any]
+    right_of_way: str | None = None  # the duty toward a neighbour: `give_way:r2`, …
 
     def as_dict(self) -> dict[str, Any]:
         pose, plant = self.pose, self.plant
@@ -97,4 +98,5 @@ class RuntimeStatus:
             },
             "tasks": dict(self.tasks),
             "channels": dict(self.channels),
+            "right_of_way": self.right_of_way,
         }

@@ -48,6 +48,9 @@ class InProcessPlant:
         self._ports: PlantPorts | None = None
         world.subscribe(robot_id, on_mag=self._on_mag, on_pose=self._on_pose,
                         on_status=self._on_status)
+        for other in world.robots:  # the neighbours' poses, as the world has them
+            if other != robot_id:
+                world.subscribe(other, on_pose=self._on_neighbour)
 
     # Callbacks run inside the world's stepping; Latest.send never blocks.
     def _on_mag(self, _rid: str, sample: MagSample) -> None:
@@ -57,6 +60,10 @@ class InProcessPlant:
     def _on_pose(self, _rid: str, sample: Pose) -> None:
         if self._ports is not None:
             self._ports.pose.send(sample)
+
+    def _on_neighbour(self, rid: str, sample: Pose) -> None:
+        if self._ports is not None:
+            self._ports.neighbours.update(rid, sample)
 
     def _on_status(self, _rid: str, sample: PlantStatus) -> None:
         if self._ports is not None:

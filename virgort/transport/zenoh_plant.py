@@ -25,7 +25,7 @@ from virgort.messages import Pose, WheelCommand
 from virgort.runtime.plant import PlantPorts
 from virgort.transport import codec
 from virgort.transport.acks import CommandAcks
-from virgort.transport.keys import RobotKeys, token_owner
+from virgort.transport.keys import ROOT, STATE_POSE, RobotKeys, robot_of, token_owner
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +35,7 @@ class ZenohPlant:
 
     def __init__(self, session: zenoh.Session, robot_id: str,
                  on_link_change: Callable[[bool], None] | None = None,
-                 max_unacked_s: float | None = None):
+                 max_unacked_s: float | None = None, neighbours: bool = False):
         self.keys = RobotKeys(robot_id)
         self._session = session
         self._plant_alive = False
@@ -47,6 +47,7 @@ class ZenohPlant:
         # With a maximum age, a wheel command the plant has not acknowledged for longer
         # makes the link count as down (`stale:link`): see `virgort.transport.acks`.
         self.acks = None if max_unacked_s is None else CommandAcks(max_unacked_s)
+        self._follow_neighbours = neighbours  # the other robots' poses (right of way)
         self.counters: dict[str, int] = {
             "mag": 0, "pose": 0, "status": 0, "bad_payload": 0, "dropped": 0,
             "wheels_sent": 0, "link_changes": 0,
@@ -147,6 +148,9 @@ class ZenohPlant:
                         wake=False)))
             subs.append(self._session.liveliness().declare_subscriber(
                 self.keys.alive_plant, self._on_live, history=True))
+            if self._follow_neighbours:
+                subs.append(self._session.declare_subscriber(
+                    f"{ROOT}/*/{STATE_POSE}", self._on_neighbour(ports)))
         except zenoh.ZError as exc:
             raise TransportError(f"zenoh plant {self.keys.robot_id}: {exc}") from exc
         try:
@@ -155,6 +159,19 @@ class ZenohPlant:
             for s in subs:
                 with contextlib.suppress(zenoh.ZError):
                     s.undeclare()
+
+    def _on_neighbour(self, ports: PlantPorts) -> Callable[[zenoh.Sample], None]:
+        def on_sample(sample: zenoh.Sample) -> None:  # Zenoh's thread: never block
+            rid = robot_of(str(sample.key_expr))
+            if rid is None or rid == self.keys.robot_id:
+                return
+            try:
+                pose, _ = codec.decode_pose_ack(sample.payload.to_bytes())
+            except codec.DecodeError:
+                self.counters["bad_payload"] += 1
+                return
+            ports.neighbours.update(rid, pose)
+        return on_sample
 
     def _on_live(self, sample: zenoh.Sample) -> None:
         owner = token_owner(str(sample.key_expr))
