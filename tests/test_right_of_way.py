@@ -6,16 +6,20 @@ deadlock), and the duties do not depend on where the scene is or how it is turne
 from __future__ import annotations
 
 import math
+import os
+from dataclasses import replace
 
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from virgort.control.kinematics import wrap_angle
 from virgort.control.right_of_way import (
     Body,
     Duty,
     Encounter,
     RightOfWayParams,
+    bearing,
     closest_approach,
     decide,
     encounter,
@@ -27,8 +31,9 @@ V = 0.03  # m/s, cruise
 D = math.radians
 
 
-def body(rid: str, x: float, y: float, heading_deg: float, speed: float = V) -> Body:
-    return Body(rid, x, y, D(heading_deg), speed)
+def body(rid: str, x: float, y: float, heading_deg: float, speed: float = V,
+         moving: bool = True) -> Body:
+    return Body(rid, x, y, D(heading_deg), speed, moving)
 
 
 # me: "r5" at the origin heading +x (east) at cruise; the neighbour as listed.
@@ -56,10 +61,10 @@ TABLE = [
      Duty.STAND_ON),
     ("parallel, 20 cm apart: no conflict", body("r7", 0.0, -0.2, 0.0), Encounter.NONE,
      Duty.STAND_ON),
-    ("standing in my path, higher id: not waited for", body("r7", 0.15, 0.0, 90.0, 0.0),
-     Encounter.CROSSING, Duty.STAND_ON),
-    ("standing in my path on the right, lower id: waited for",
-     body("r1", 0.15, -0.01, 90.0, 0.0), Encounter.CROSSING, Duty.GIVE_WAY),
+    ("stopped on my right, higher id: not waited for",
+     body("r7", 0.15, -0.15, 90.0, moving=False), Encounter.CROSSING, Duty.STAND_ON),
+    ("stopped on my right, lower id: waited for",
+     body("r1", 0.15, -0.15, 90.0, moving=False), Encounter.CROSSING, Duty.GIVE_WAY),
 ]
 
 
@@ -94,7 +99,7 @@ coord = st.floats(-0.4, 0.4)
 heading = st.floats(-math.pi, math.pi)
 speed = st.floats(0.0, 0.06)
 ids = st.sampled_from([f"r{i}" for i in range(1, 10)])
-bodies = st.builds(Body, ids, coord, coord, heading, speed)
+bodies = st.builds(Body, ids, coord, coord, heading, speed, st.booleans())
 
 
 @settings(max_examples=3000, deadline=None)
@@ -115,25 +120,23 @@ def test_of_two_robots_in_conflict_exactly_one_gives_way(a: Body, b: Body) -> No
 def test_waits_among_stopped_robots_go_down_the_id_order(poses: list) -> None:
     """All robots stopped (each still means to drive at cruise): a robot waits only for
     a lower id, so the lowest id waits for no one and the waits cannot close a cycle."""
-    scene = [Body(f"r{i}", x, y, h, 0.0) for i, (x, y, h) in enumerate(poses)]
+    scene = [Body(f"r{i}", x, y, h, V, moving=False) for i, (x, y, h) in enumerate(poses)]
     assume(all(math.hypot(a.x - b.x, a.y - b.y) >= 0.06 for a in scene for b in scene
                if a is not b))
     for i, me in enumerate(scene):
-        intent = Body(me.rid, me.x, me.y, me.heading, V)
-        got = decide(intent, tuple(o for o in scene if o is not me), P)
+        got = decide(me, tuple(o for o in scene if o is not me), P)
         if got.duty is Duty.GIVE_WAY:
             assert got.toward is not None and int(got.toward[1:]) < i, (me.rid, got)
-    lowest = Body("r0", *poses[0], V)
-    assert decide(lowest, tuple(scene[1:]), P).duty is not Duty.GIVE_WAY
+    assert decide(scene[0], tuple(scene[1:]), P).duty is not Duty.GIVE_WAY
 
 
 def _moved(b: Body, dx: float, dy: float, turn: float) -> Body:
     c, s = math.cos(turn), math.sin(turn)
     return Body(b.rid, c * b.x - s * b.y + dx, s * b.x + c * b.y + dy, b.heading + turn,
-                b.speed)
+                b.speed, b.moving)
 
 
-@settings(max_examples=1000, deadline=None)
+@settings(max_examples=int(os.environ.get("VIRGORT_ROW_EXAMPLES", "1000")), deadline=None)
 @given(bodies, st.lists(bodies, min_size=1, max_size=4), coord, coord, heading)
 def test_duties_do_not_depend_on_where_the_scene_is(me: Body, others: list, dx: float,
                                                     dy: float, turn: float) -> None:
@@ -145,19 +148,20 @@ def test_duties_do_not_depend_on_where_the_scene_is(me: Body, others: list, dx: 
                    P)
     if got != moved:
         # only a scene on a threshold may differ: nudging it must change the answer too
-        edge = [abs(abs(encounter_edge(me, o)) - e) for o in others
-                for e in (P.head_on_rad, P.stern_rad, 0.0)]
+        edge = [abs(abs(bearing(x, y)) - e) for o in others for x, y in ((me, o), (o, me))
+                for e in (P.head_on_rad, P.stern_rad, 0.0, math.pi)]
         assert min(edge) < 1e-6 or _near_conflict_edge(me, others), (got, moved)
 
 
-def encounter_edge(a: Body, b: Body) -> float:
-    return math.atan2(b.y - a.y, b.x - a.x) - a.heading
-
-
 def _near_conflict_edge(me: Body, others: list) -> bool:
+    """Whether a distance or heading threshold of the rule is within rounding."""
     for o in others:
-        _, d = closest_approach(me, o)
-        if abs(d - P.safe_distance_m) < 1e-6 or abs(math.hypot(o.x - me.x, o.y - me.y)
-                                                   - P.range_m) < 1e-6:
+        ds = [closest_approach(me, o)[1], closest_approach(replace(me, speed=0.0), o)[1],
+              closest_approach(me, replace(o, speed=0.0))[1]]
+        edges = [abs(d - P.safe_distance_m) for d in ds]
+        edges.append(abs(math.hypot(o.x - me.x, o.y - me.y) - P.range_m))
+        recip = abs(wrap_angle(o.heading - me.heading - math.pi))
+        edges.append(abs(recip - 2 * P.head_on_rad))
+        if min(edges) < 1e-6:
             return True
     return False

@@ -13,10 +13,12 @@ order and cannot close a cycle: no deadlock.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
 
 from virgort.control.kinematics import wrap_angle
+
+HOLD_FACTOR = 1.5  # a duty taken is kept until the conflict is this far past the thresholds
 
 
 class Duty(StrEnum):
@@ -39,17 +41,19 @@ class Encounter(StrEnum):
 
 @dataclass(frozen=True, slots=True)
 class Body:
-    """A robot as the rule sees it: id, position (m), heading (rad), speed (m/s ≥ 0).
+    """A robot as the rule sees it: id, position (m), heading (rad), the speed it
+    drives or means to drive (m/s ≥ 0), and whether it is moving now.
 
-    For the deciding robot, `speed` is the speed it means to drive (its cruise), so a
-    robot that stopped to give way still sees the conflict it stopped for; for a
-    neighbour it is the speed its pose reports."""
+    A robot that stopped to give way, or waits for one that did, still means to drive:
+    its `speed` is its cruise, so the conflict it stopped for does not dissolve because
+    it stopped (else it would start again at once, and stop again: a livelock)."""
 
     rid: str
     x: float
     y: float
     heading: float
     speed: float
+    moving: bool = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,7 +65,6 @@ class RightOfWayParams:
     horizon_s: float = 6.0  # conflicts further ahead in time than this are ignored
     head_on_rad: float = math.radians(15.0)  # bearing and reciprocal-heading tolerance
     stern_rad: float = math.radians(112.5)  # |bearing| beyond this is "from behind"
-    moving_mps: float = 0.005  # below this a neighbour is standing still
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,6 +116,15 @@ def encounter(a: Body, b: Body, p: RightOfWayParams) -> Encounter:
     return Encounter.CROSSING
 
 
+def blocks(a: Body, b: Body, p: RightOfWayParams) -> bool:
+    """Whether `a`, where it stands, is in `b`'s way: `b`'s course passes within the safe
+    distance of `a`'s position within the horizon (or is that close now)."""
+    if math.hypot(b.x - a.x, b.y - a.y) > p.range_m:
+        return False
+    t, d = closest_approach(replace(a, speed=0.0), b)
+    return d < p.safe_distance_m and t <= p.horizon_s
+
+
 def _gives_way_by_geometry(kind: Encounter, a: Body, b: Body) -> bool:
     if kind is Encounter.OVERTAKING:
         return True
@@ -135,22 +147,46 @@ def gives_way(a: Body, b: Body, p: RightOfWayParams) -> bool:
     return mine
 
 
-def decide(me: Body, neighbours: tuple[Body, ...], p: RightOfWayParams) -> Decision:
+def _relaxed(p: RightOfWayParams) -> RightOfWayParams:
+    """The thresholds for keeping a duty already taken: a conflict ends only well past
+    the thresholds that start one, so noise at an edge does not flip it every cycle."""
+    return replace(p, range_m=p.range_m * HOLD_FACTOR,
+                   safe_distance_m=p.safe_distance_m * HOLD_FACTOR,
+                   horizon_s=p.horizon_s * HOLD_FACTOR)
+
+
+def decide(me: Body, neighbours: tuple[Body, ...], p: RightOfWayParams,
+           keep: str | None = None) -> Decision:
     """`me`'s duty toward its neighbours (each with a fresh pose: stale ones are left
-    out by the caller). Give way wins over keep right, keep right over stand on; among
-    neighbours of one duty, the nearest in time is named. A neighbour standing still
-    is owed way only if its id is lower (it may be waiting for someone else: waits
-    among stopped robots go down the id order, so they end)."""
+    out by the caller, and so are robots that are idle: no mission, or stopped for long).
+    Give way wins over keep right, keep right over stand on; among neighbours of one
+    duty, the nearest in time is named. A neighbour that is not moving now is owed way
+    only if its id is lower (it may be waiting for someone else: waits among stopped
+    robots go down the id order, so they end).
+
+    Where only one of the two stands in the other's way (`blocks`), that one drives on
+    out of the way and the other waits while it does, whatever the sectors say: a
+    robot that stopped to give way inside the other's path would block it.
+
+    `keep`: the neighbour `me` gives way to already. It is still given way to while the
+    two stay in conflict by the relaxed thresholds, whatever the sectors say now (two
+    robots meeting bow to bow at a crossing would swap duties on every wobble)."""
     best: tuple[int, float, Body, Encounter] | None = None
     for other in neighbours:
         if other.rid == me.rid:
             continue
+        kept = other.rid == keep and in_conflict(me, other, _relaxed(p))
         kind = encounter(me, other, p)
-        if kind is Encounter.NONE:
+        if kind is Encounter.NONE and not kept:
             continue
-        if kind is Encounter.HEAD_ON:
+        in_its_way, in_my_way = blocks(me, other, p), blocks(other, me, p)
+        if kind is Encounter.HEAD_ON and not kept:
             rank = 1
-        elif gives_way(me, other, p) and (other.speed >= p.moving_mps or other.rid < me.rid):
+        elif in_its_way and not in_my_way:
+            continue  # stopping here would block it: drive on, out of its way
+        elif in_my_way and not in_its_way and other.moving:
+            rank = 2  # it is in my way and moving on: wait until it is clear
+        elif (kept or gives_way(me, other, p)) and (other.moving or other.rid < me.rid):
             rank = 2
         else:
             continue

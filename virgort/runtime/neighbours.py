@@ -28,12 +28,22 @@ _DRIVING = frozenset({av.Mode.TRACKING, av.Mode.DETOUR})
 _DUTY_PREFIXES = tuple(f"{d.value}:" for d in (Duty.GIVE_WAY, Duty.KEEP_RIGHT))
 
 
+# A neighbour slower than this is standing still (m/s); one that has stood still for
+# longer than IDLE_AFTER_S is idle (done, or parked): the rule leaves it to the
+# magnetic protocol, like any obstacle. Until then it is taken to mean to drive on.
+MOVING_MPS = 0.005
+IDLE_AFTER_S = 5.0
+
+
 @dataclass(frozen=True, slots=True)
 class Seen:
-    """A neighbour's pose and the runtime clock's time of its arrival (s)."""
+    """A neighbour's id and pose, the runtime clock's time of its arrival (s) and the
+    last time it was seen moving (s)."""
 
+    rid: str
     pose: Pose
     t: float
+    moved: float
 
 
 class Neighbours:
@@ -48,21 +58,29 @@ class Neighbours:
         self._seen: dict[str, Seen] = {}
 
     def update(self, robot_id: str, pose: Pose) -> None:
-        self._seen[robot_id] = Seen(pose, self._clock.now())
+        now = self._clock.now()
+        was = self._seen.get(robot_id)
+        moved = now if abs(pose.v) >= MOVING_MPS or was is None else was.moved
+        self._seen[robot_id] = Seen(robot_id, pose, now, moved)
 
-    def fresh(self, now: float, max_age: float) -> tuple[tuple[str, Pose], ...]:
+    def fresh(self, now: float, max_age: float) -> tuple[Seen, ...]:
         """The neighbours whose pose is at most `max_age` old (older ones are unknown)."""
-        return tuple((rid, s.pose) for rid, s in list(self._seen.items())
-                     if now - s.t <= max_age)
+        return tuple(s for s in list(self._seen.values()) if now - s.t <= max_age)
 
     def __len__(self) -> int:
         return len(self._seen)
 
 
-def body(robot_id: str, pose: Pose) -> Body:
-    """A neighbour's pose as the rule sees it (a robot backing up heads the other way)."""
-    heading = pose.yaw if pose.v >= 0 else pose.yaw + math.pi
-    return Body(robot_id, pose.x, pose.y, heading, abs(pose.v))
+def body(seen: Seen, now: float, cruise: float) -> Body | None:
+    """A neighbour as the rule sees it: moving, at its speed (backing up: heading the
+    other way); standing still, at `cruise` (it means to drive on); None once idle."""
+    pose = seen.pose
+    if abs(pose.v) >= MOVING_MPS:
+        heading = pose.yaw if pose.v >= 0 else pose.yaw + math.pi
+        return Body(seen.rid, pose.x, pose.y, heading, abs(pose.v))
+    if now - seen.moved > IDLE_AFTER_S:
+        return None
+    return Body(seen.rid, pose.x, pose.y, pose.yaw, cruise, moving=False)
 
 
 def duty_of(target: Stamped[av.WheelTarget] | None) -> str | None:
@@ -93,17 +111,18 @@ class RightOfWay:
 
 def right_of_way(rule: RightOfWay | None, neighbours: Neighbours, now: float, pose: Pose,
                  mode: av.Mode, out: av.WheelTarget, params: av.AvoidParams,
-                 ) -> tuple[av.WheelTarget, Decision | None]:
+                 giving_way: str | None = None) -> tuple[av.WheelTarget, Decision | None]:
     """The wheel target after the right-of-way rule (`out` when the rule is off, the
-    robot is not driving on its own, or it stands on), and the decision taken."""
+    robot is not driving on its own, or it stands on), and the decision taken;
+    `giving_way`: the neighbour given way to last cycle (its duty is kept, see `decide`)."""
     if rule is None or mode not in _DRIVING or not len(neighbours):
         return out, None
     seen = neighbours.fresh(now, rule.max_age)
     if not seen:
         return out, None
     me = Body(rule.robot_id, pose.x, pose.y, pose.yaw, rule.cruise)
-    others = tuple(body(rid, p) for rid, p in seen)
-    d = decide(me, others, rule.params)
+    others = tuple(b for s in seen if (b := body(s, now, rule.cruise)) is not None)
+    d = decide(me, others, rule.params, keep=giving_way)
     if d.duty is Duty.GIVE_WAY:
         stop = av.WheelTarget(0.0, 0.0, av.protective_decel(pose.v, params),
                               f"{d.duty.value}:{d.toward}")
@@ -123,8 +142,9 @@ def yielded(rule: RightOfWay | None, neighbours: Neighbours, now: float, pose: P
             last: Stamped[av.WheelTarget] | None, journal: jr.Journal) -> av.WheelTarget:
     """The controller's wheel target `out` after the rule; a change of duty against the
     `last` target sent is logged as a `right_of_way` event."""
-    target, _ = right_of_way(rule, neighbours, now, pose, mode, out, params)
     before = duty_of(last)
+    keep = before.split(":", 1)[1] if before and before.startswith(_DUTY_PREFIXES[0]) else None
+    target, _ = right_of_way(rule, neighbours, now, pose, mode, out, params, keep)
     after = target.reason if target is not out else None
     if before != after:
         journal.emit(jr.RightOfWay(now, after, before))
