@@ -42,6 +42,8 @@ EVENTS: list[tuple[jr.Event, dict[str, Any]]] = [
      {"t_s": 9.0, "type": "safe_stop", "reason": "stale:pose", "was": None}),
     (jr.Recovered(10.0, "stale:pose"), {"t_s": 10.0, "type": "recovered",
                                         "after": "stale:pose"}),
+    (jr.RightOfWay(11.0, "give_way:r2", None),
+     {"t_s": 11.0, "type": "right_of_way", "duty": "give_way:r2", "was": None}),
     (jr.TransitionEvent(1.00001, _TR),
      {"t_s": 1.0, "type": "transition", "from": "tracking", "to": "braking",
       "reason": "obstacle", "alpha_deg": -10.0, "turn": "ccw",
@@ -412,7 +414,7 @@ def test_status_wire_form() -> None:
         pose=Pose(t=1.0, seq=3, x=0.1, y=0.2, yaw=math.pi / 2, v=0.01, omega=0.0),
         pose_age=0.5, wheels=(0.0, 0.0), obstacle_flag=False, avoidance_events=1,
         link_ok=True, plant=PlantStatus(t=1.0, seq=1, faults=("x",), counters={"n": 1}),
-        tasks={}, channels={})
+        tasks={}, channels={}, right_of_way="give_way:r2")
     assert st.as_dict() == {
         "robot": "r1", "t": 1.5, "running": True, "mode": "safe_stop",
         "avoid_mode": "detour", "hold": "safe_stop:stale:pose",
@@ -425,10 +427,11 @@ def test_status_wire_form() -> None:
         "avoidance_events": 1, "link_ok": True,
         "plant": {"tumbled": False, "contact": False, "watchdog_stopped": False,
                   "faults": ["x"], "counters": {"n": 1}},
-        "tasks": {}, "channels": {},
+        "tasks": {}, "channels": {}, "right_of_way": "give_way:r2",
     }
     assert list(st.as_dict()) == ["robot", "t", "running", "mode", "avoid_mode", "hold",
                                   "mission", "paused", "estop", "safe_stop", "stale",
                                   "conflicts", "pose", "wheels", "obstacle_flag",
-                                  "avoidance_events", "link_ok", "plant", "tasks", "channels"]
+                                  "avoidance_events", "link_ok", "plant", "tasks", "channels",
+                                  "right_of_way"]
     assert type(st.as_dict()["mode"]) is str and type(st.as_dict()["mission"]["state"]) is str

@@ -68,6 +68,7 @@ class RobotOutcome:
     start: tuple[float, float] = (0.0, 0.0)
     safe_stop: str | None = None
     tasks: dict[str, Any] = field(default_factory=dict)
+    right_of_way: list[dict[str, Any]] = field(default_factory=list)  # changes of duty
 
     @property
     def success(self) -> bool:
@@ -126,6 +127,7 @@ def _robot_summary(r: RobotOutcome) -> dict[str, Any]:
         "robot": r.robot, "reached_target": r.reached_target, "contacts": r.contacts,
         "min_clearance_cm": r.min_clearance_cm, "tumbled": r.tumbled,
         "avoidance_events": r.avoidance_events, "path_length_m": round(r.path_length_m, 4),
+        "right_of_way": r.right_of_way,
     }
 
 
@@ -281,6 +283,7 @@ def run_scenario(
             start=(plan.x_m, plan.y_m),
             safe_stop=rt.safe_stop,
             tasks={k: s.summary().as_dict() for k, s in rt.stats.items()},
+            right_of_way=[e for e in rt.events if e["type"] == "right_of_way"],
         ))
     return ScenarioResult(
         name=name or scen.name or "scenario",
