@@ -33,6 +33,10 @@ _DUTY_PREFIXES = tuple(f"{d.value}:" for d in (Duty.GIVE_WAY, Duty.KEEP_RIGHT))
 # magnetic protocol, like any obstacle. Until then it is taken to mean to drive on.
 MOVING_MPS = 0.005
 IDLE_AFTER_S = 5.0
+# Head-on, steer for a point this many safe distances to the right of the other: 18 cm
+# by default, so the two pass outside the ~14 cm at which they flag each other
+# magnetically (a flag would start a stop-turn-go in the middle of the manoeuvre).
+KEEP_RIGHT_FACTOR = 1.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,7 +133,7 @@ def right_of_way(rule: RightOfWay | None, neighbours: Neighbours, now: float, po
         return stop, d
     if d.duty is Duty.KEEP_RIGHT:
         other = next(o for o in others if o.rid == d.toward)
-        side = rule.params.safe_distance_m  # a point that far to the right of the other
+        side = KEEP_RIGHT_FACTOR * rule.params.safe_distance_m  # this far right of the other
         aim = (other.x + side * math.sin(pose.yaw), other.y - side * math.cos(pose.yaw))
         steer = pursue(pose, aim, params.careful, final=False)
         return av.WheelTarget(steer.left, steer.right, out.max_decel,
