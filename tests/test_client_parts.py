@@ -38,6 +38,7 @@ EVENTS: list[wire.RuntimeEvent] = [
     jr.MissionReached(7.0, 7, 2), jr.WaypointReached(8.0, 7, 0),
     jr.SafeStopped(9.0, "stale:pose", None), jr.Recovered(10.0, "stale:pose"),
     jr.TransitionEvent(2.5, TRANSITION),
+    jr.RightOfWay(3.0, "give_way:r2", None),
 ]
 
 

@@ -27,7 +27,7 @@ if TYPE_CHECKING:  # (loaded at the first sample decoded: `import virgort.client
 T = TypeVar("T")
 
 # Event types by wire name (`virgort.runtime.journal.EventType`; tests check they match).
-AVOIDANCE = frozenset({"transition", "detection"})
+AVOIDANCE = frozenset({"transition", "detection", "right_of_way"})
 MISSION = frozenset({"mission", "mission_reached", "mission_failed", "waypoint_reached"})
 SAFETY = frozenset({"estop", "stop", "resume", "reset", "safe_stop", "recovered",
                     "plant_link"})

@@ -211,6 +211,9 @@ def event_of(d: Mapping[str, Any]) -> RuntimeEvent:
             return jr.SafeStopped(t, _get(d, "reason", s), _get(d, "was", s, optional=True))
         case jr.EventType.RECOVERED:
             return jr.Recovered(t, _get(d, "after", s))
+        case jr.EventType.RIGHT_OF_WAY:
+            return jr.RightOfWay(t, _get(d, "duty", s, optional=True),
+                                 _get(d, "was", s, optional=True))
         case jr.EventType.TRANSITION:
             return _transition(t, d)
         case jr.DETECTION:
