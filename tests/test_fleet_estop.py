@@ -73,6 +73,7 @@ def test_one_query_estops_ten_driving_robots_within_250_ms(tmp_path: Path) -> No
         assert all(r["ok"] for r in replies.values()), replies
         late = {rid: round(zero_at[rid] - sent[0], 3) if rid in zero_at else None
                 for rid in IDS}
+        print(f"query → wheels at zero, s: {late}")
         assert all(v is not None and v <= 0.25 for v in late.values()), late
     finally:
         p.close()
