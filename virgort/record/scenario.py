@@ -65,10 +65,12 @@ class ScenarioRecorder:
             self._log = LogTap(self.rec, robot, self._now_ns).install()
 
     def tick(self, *, force: bool = False) -> None:
-        """Status and loop statistics at their low rate (the scenario loop calls it)."""
+        """Status and loop statistics at their low rate, and the queued writes (the scenario
+        loop calls it every 0.1 s of simulated time)."""
         now = self._clock.now()
         for tap in self.taps.values():
             tap.sample(now, force=force)
+        self.rec.flush()  # (every write the taps queued since the last tick)
 
     @property
     def failures(self) -> int:

@@ -10,6 +10,11 @@ and a journal listener (events, protocol transitions with P_I). Status and loop
 statistics are sampled at a low rate by the caller (`sample`: the scenario loop's own
 ticks, or `sampling` as a task of `run`). Nothing here may stop the control: an error
 while writing is logged once, counted, and the run goes on.
+
+A tap only takes what it must take now (the log time, the clock, the journal's newest
+detection, the status) and queues the write (`Recording.later`: the messages are frozen
+records); the JSON is built and written by `Recording.flush`, ten times a second
+(`sampling`, or the scenario loop's ticks) and at the end (`Recording.close`).
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ STATUS_HZ = 2.0  # runtime status and loop statistics, per second of the runtime
 # The pose as PoseInFrame and FrameTransform (for the 3D panel) at most this often, by
 # the pose's own clock; the JSON pose keeps every sample. (They were half the cost.)
 FRAME_PERIOD_S = 0.04
+FLUSH_PERIOD_S = 0.1  # queued writes done this often by `sampling` (the runtime's clock)
 
 
 class _TappedDetector(Detector):
@@ -168,13 +174,22 @@ class RuntimeTap:
                           "only counted)", self.robot, what)
 
     # ---------------------------------------------------------------- taps
+    # Each `on_*` runs on the control's path (the loop, or Zenoh's thread for the pose
+    # and plant status): it queues a `_write_*`, which `Recording.flush` does later.
 
     def on_verdict(self, s: MagSample, v: float | None, det: Detection) -> None:
         try:
             ns = self._log_ns()
+            self.rec.later(self._write_verdict, s, v, det, ns)
+            self._mark_detection(ns)
+        except Exception:
+            self._failed("a verdict")
+
+    def _write_verdict(self, s: MagSample, v: float | None, det: Detection,
+                       ns: int) -> None:
+        try:
             self.rec.mag(self.robot, s, ns)
             self.rec.detection(self.robot, det, v, ns)
-            self._mark_detection(ns)
         except Exception:
             self._failed("a verdict")
 
@@ -183,40 +198,68 @@ class RuntimeTap:
             frames = p.t >= self._next_frame or p.t < self._next_frame - 1.0  # (a restart)
             if frames:
                 self._next_frame = p.t + FRAME_PERIOD_S
-            self.rec.pose(self.robot, p, self._log_ns(), frames=frames)
+            self.rec.later(self._write_pose, p, self._log_ns(), frames)
+        except Exception:
+            self._failed("a pose")
+
+    def _write_pose(self, p: Pose, ns: int, frames: bool) -> None:
+        try:
+            self.rec.pose(self.robot, p, ns, frames=frames)
         except Exception:
             self._failed("a pose")
 
     def on_plant_status(self, s: PlantStatus) -> None:
         try:
-            self.rec.plant_status(self.robot, s, self._log_ns())
+            self.rec.later(self._write_plant_status, s, self._log_ns())
+        except Exception:
+            self._failed("a plant status")
+
+    def _write_plant_status(self, s: PlantStatus, ns: int) -> None:
+        try:
+            self.rec.plant_status(self.robot, s, ns)
         except Exception:
             self._failed("a plant status")
 
     def on_wheels(self, cmd: WheelCommand) -> None:
         try:
-            self.rec.wheels(self.robot, cmd, self._log_ns())
+            self.rec.later(self._write_wheels, cmd, self._log_ns())
+        except Exception:
+            self._failed("a wheel command")
+
+    def _write_wheels(self, cmd: WheelCommand, ns: int) -> None:
+        try:
+            self.rec.wheels(self.robot, cmd, ns)
         except Exception:
             self._failed("a wheel command")
 
     def on_wheel_target(self, w: WheelTarget) -> None:
         try:
             assert self._clock is not None
-            self.rec.wheel_target(self.robot, self._clock.now(), w.left, w.right,
-                                  w.max_decel, w.reason, self._log_ns())
+            self.rec.later(self._write_wheel_target, self._clock.now(), w, self._log_ns())
+        except Exception:
+            self._failed("a wheel target")
+
+    def _write_wheel_target(self, t: float, w: WheelTarget, ns: int) -> None:
+        try:
+            self.rec.wheel_target(self.robot, t, w.left, w.right, w.max_decel, w.reason, ns)
         except Exception:
             self._failed("a wheel target")
 
     def on_event(self, wire: dict[str, Any]) -> None:
         try:
-            ns = self._log_ns()
             self._event_seq += 1
-            kind = str(wire.get("type", ""))
-            self.rec.event(self.robot, float(wire.get("t_s", 0.0)), self._event_seq, kind,
-                           jsonable(wire), ns)
+            self.rec.later(self._write_event, jsonable(wire), self._event_seq,
+                           self._log_ns())
+        except Exception:
+            self._failed("an event")
+
+    def _write_event(self, body: dict[str, Any], seq: int, ns: int) -> None:
+        try:
+            kind = str(body.get("type", ""))
+            self.rec.event(self.robot, float(body.get("t_s", 0.0)), seq, kind, body, ns)
             if kind == "transition":
-                self.rec.transition(self.robot, wire, ns)
-                pi = wire.get("intermediate")
+                self.rec.transition(self.robot, body, ns)
+                pi = body.get("intermediate")
                 if pi is not None:
                     self._intermediates += 1
                     self.rec.scene(self.robot, [scene.intermediate(
@@ -235,8 +278,8 @@ class RuntimeTap:
         self._last_mark = last
         if last.x is not None and last.y is not None:
             self._detections += 1
-            self.rec.scene(self.robot, [scene.detection_point(self._detections, last.x,
-                                                              last.y, ns)], ns)
+            self.rec.later(self.rec.scene, self.robot, [
+                scene.detection_point(self._detections, last.x, last.y, ns)], ns)
 
     # ---------------------------------------------------------------- low rate
 
@@ -247,23 +290,32 @@ class RuntimeTap:
             return
         self._next_status = now + self._period
         try:
-            rt = self._rt
             ns = self._log_ns()
             self._mark_detection(ns)
             self._status_seq += 1
-            body = jsonable(rt.status())
-            self.rec.runtime_status(self.robot, now, self._status_seq, body, ns)
+            self.rec.later(self._write_status, now, self._status_seq,
+                           jsonable(self._rt.status()), ns)
+        except Exception:
+            self._failed("the status")
+
+    def _write_status(self, now: float, seq: int, body: dict[str, Any], ns: int) -> None:
+        try:
+            self.rec.runtime_status(self.robot, now, seq, body, ns)
             self.rec.loops(self.robot, now, body.get("tasks", {}), ns)
         except Exception:
             self._failed("the status")
 
     async def sampling(self) -> None:
-        """`sample` at its rate on the runtime's clock, until cancelled (for `run`)."""
+        """Until cancelled (for `run`): the queued writes done every `FLUSH_PERIOD_S`
+        of the runtime's clock, and `sample` at its rate; as it ends, the last status
+        and every write queued until then."""
         assert self._clock is not None
         clock = self._clock
         try:
             while True:
                 self.sample(clock.now())
-                await clock.sleep(self._period)
+                self.rec.flush()
+                await clock.sleep(FLUSH_PERIOD_S)
         finally:
             self.sample(clock.now(), force=True)
+            self.rec.flush()

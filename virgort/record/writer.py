@@ -7,16 +7,22 @@ in the process. Channels are made on first use, per robot. Every method takes th
 time in nanoseconds (`log_ns`): wall time when recording over Zenoh, the simulated time
 when a scenario records itself. Methods may be called from any thread (Zenoh's
 callbacks): the SDK's channels are thread-safe, and making a channel takes a lock.
+
+A write can also be queued (`later`: a tuple on a deque, from any thread) and done at
+the next `flush` or at `close`, in the order queued and with the log time it was given
+then: the runtime's taps queue theirs, so the encoding is off the control loop's paths.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import threading
 import time
-from collections.abc import Mapping
+from collections import deque
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -29,7 +35,12 @@ from virgort.errors import UsageError
 from virgort.messages import Detection, MagSample, PlantStatus, Pose, WheelCommand
 from virgort.record import channels as ch
 
+log = logging.getLogger("virgort.record")
+
 T_TO_UT = 1e6
+# Queued writes past which `later` flushes at once in the caller (nobody is flushing):
+# slower for the caller, and nothing is dropped. ~20 s of one robot at nominal rates.
+LATER_MAX = 10_000
 
 
 def wall_ns() -> int:
@@ -54,6 +65,21 @@ def _n(x: float | None) -> str:
     return repr(float(x)) if x is not None and math.isfinite(x) else "null"
 
 
+_isfinite = math.isfinite
+_STR_JSON: dict[str, str] = {}  # the few reasons the runtime gives, each encoded once
+
+
+def _s(text: str) -> str:
+    """A string as JSON (json.dumps costs 5 µs; a wheel command's reason is one of a
+    handful, so each is encoded once)."""
+    out = _STR_JSON.get(text)
+    if out is None:
+        out = json.dumps(text)
+        if len(_STR_JSON) < 256:
+            _STR_JSON[text] = out
+    return out
+
+
 class Recording:
     """An MCAP file being written (and optionally a live Foxglove server). With `path`
     None there is no file: only the live server (`serve`) sees the channels, and the
@@ -75,6 +101,9 @@ class Recording:
         self._seq: dict[tuple[str, str], int] = {}
         self._server: Any = None
         self.counts: dict[str, int] = {}
+        self._later: deque[tuple[Callable[..., None], tuple[Any, ...]]] = deque()
+        self._flushing = threading.Lock()
+        self.failures = 0  # queued writes that raised (the writer's own guard)
         try:  # the first write: a file that opens but takes nothing (/dev/full) fails here
             self._meta(ch.META_RECORDING, {"kind": kind, "writer": "virgort"})
         except Exception as exc:
@@ -130,6 +159,33 @@ class Recording:
             self._seq[key] = n
         return n
 
+    # ---------------------------------------------------------------- queued writes
+
+    def later(self, write: Callable[..., None], *args: Any) -> None:
+        """Queue `write(*args)` for the next `flush` (any thread; nothing is encoded
+        now). Past `LATER_MAX` queued, flush now instead: nothing is dropped."""
+        self._later.append((write, args))
+        if len(self._later) > LATER_MAX:
+            self.flush()
+
+    def flush(self) -> int:
+        """Do the queued writes, in the order queued; returns how many. A write that
+        raises is counted (and logged once) and the others go on."""
+        done = 0
+        with self._flushing:  # (one flusher at a time keeps the order)
+            pop = self._later.popleft
+            while self._later:
+                write, args = pop()
+                done += 1
+                try:
+                    write(*args)
+                except Exception:
+                    self.failures += 1
+                    if self.failures == 1:
+                        log.exception("recording: a queued write failed (the others go "
+                                      "on; later failures are only counted)")
+        return done
+
     # ---------------------------------------------------------------- metadata
 
     def _meta(self, name: str, record: dict[str, str]) -> None:
@@ -157,19 +213,33 @@ class Recording:
         self._channel(robot, spec).log(text.encode(), log_time=log_ns)
         self.counts[spec.name] = self.counts.get(spec.name, 0) + 1
 
+    # The 50–100 Hz streams' text: one f-string, every number by `repr` once one sum
+    # shows them all finite (NaN and ±inf propagate through it; an overflowing sum only
+    # takes the careful way); else each by `_n` (null for those).
+
     def mag(self, robot: str, s: MagSample, log_ns: int) -> None:
-        self._raw(robot, ch.MAG, (
-            f'{{"t":{_n(s.t)},"seq":{s.seq},"bx":{_n(s.bx)},"by":{_n(s.by)},'
-            f'"bz":{_n(s.bz)},"bx_ut":{_n(s.bx * T_TO_UT)},"by_ut":{_n(s.by * T_TO_UT)},'
-            f'"bz_ut":{_n(s.bz * T_TO_UT)},"yaw":{_n(s.yaw)},"yaw_rate":{_n(s.yaw_rate)}}}'),
-            log_ns)
+        t, bx, by, bz, yaw, rate = s.t, s.bx, s.by, s.bz, s.yaw, s.yaw_rate
+        if _isfinite(t + bx + by + bz + yaw + rate):
+            text = (f'{{"t":{t!r},"seq":{s.seq},"bx":{bx!r},"by":{by!r},"bz":{bz!r},'
+                    f'"bx_ut":{bx * T_TO_UT!r},"by_ut":{by * T_TO_UT!r},'
+                    f'"bz_ut":{bz * T_TO_UT!r},"yaw":{yaw!r},"yaw_rate":{rate!r}}}')
+        else:
+            text = (f'{{"t":{_n(t)},"seq":{s.seq},"bx":{_n(bx)},"by":{_n(by)},'
+                    f'"bz":{_n(bz)},"bx_ut":{_n(bx * T_TO_UT)},"by_ut":{_n(by * T_TO_UT)},'
+                    f'"bz_ut":{_n(bz * T_TO_UT)},"yaw":{_n(yaw)},"yaw_rate":{_n(rate)}}}')
+        self._raw(robot, ch.MAG, text, log_ns)
 
     def pose(self, robot: str, p: Pose, log_ns: int, *, frames: bool = True) -> None:
         """The pose (JSON), and with `frames` also as PoseInFrame and FrameTransform (a
         caller may thin those out: the 3D panel needs no 100 Hz, and they cost most)."""
-        self._raw(robot, ch.POSE, (
-            f'{{"t":{_n(p.t)},"seq":{p.seq},"x":{_n(p.x)},"y":{_n(p.y)},"yaw":{_n(p.yaw)},'
-            f'"v":{_n(p.v)},"omega":{_n(p.omega)}}}'), log_ns)
+        t, x, y, yaw, v, omega = p.t, p.x, p.y, p.yaw, p.v, p.omega
+        if _isfinite(t + x + y + yaw + v + omega):
+            text = (f'{{"t":{t!r},"seq":{p.seq},"x":{x!r},"y":{y!r},"yaw":{yaw!r},'
+                    f'"v":{v!r},"omega":{omega!r}}}')
+        else:
+            text = (f'{{"t":{_n(t)},"seq":{p.seq},"x":{_n(x)},"y":{_n(y)},"yaw":{_n(yaw)},'
+                    f'"v":{_n(v)},"omega":{_n(omega)}}}')
+        self._raw(robot, ch.POSE, text, log_ns)
         if not frames:
             return
         ts = _ts(log_ns)
@@ -189,9 +259,14 @@ class Recording:
             "counters": dict(s.counters)}, log_ns)
 
     def wheels(self, robot: str, c: WheelCommand, log_ns: int) -> None:
-        self._raw(robot, ch.WHEELS, (
-            f'{{"t":{_n(c.t)},"seq":{c.seq},"left":{_n(c.left)},"right":{_n(c.right)},'
-            f'"reason":{json.dumps(c.reason)}}}'), log_ns)
+        t, left, right = c.t, c.left, c.right
+        if _isfinite(t + left + right):
+            text = (f'{{"t":{t!r},"seq":{c.seq},"left":{left!r},"right":{right!r},'
+                    f'"reason":{_s(c.reason)}}}')
+        else:
+            text = (f'{{"t":{_n(t)},"seq":{c.seq},"left":{_n(left)},"right":{_n(right)},'
+                    f'"reason":{_s(c.reason)}}}')
+        self._raw(robot, ch.WHEELS, text, log_ns)
 
     def runtime_status(self, robot: str, t: float, seq: int, body: Mapping[str, Any],
                        log_ns: int) -> None:
@@ -205,19 +280,30 @@ class Recording:
     # ---------------------------------------------------------------- runtime's view
 
     def detection(self, robot: str, d: Detection, v: float | None, log_ns: int) -> None:
-        self._raw(robot, ch.DETECTION, (
-            f'{{"t":{_n(d.t)},"seq":{d.seq},"flagged":{"true" if d.flagged else "false"},'
-            f'"alpha":{_n(d.alpha)},"alpha_deg":{_n(math.degrees(d.alpha))},'
-            f'"magnitude":{_n(d.magnitude)},"magnitude_ut":{_n(d.magnitude * T_TO_UT)},'
-            f'"distance":{_n(d.distance)},"v":{_n(v)}}}'), log_ns)
+        t, alpha, mag = d.t, d.alpha, d.magnitude
+        flag = "true" if d.flagged else "false"
+        if _isfinite(t + alpha + mag):
+            text = (f'{{"t":{t!r},"seq":{d.seq},"flagged":{flag},"alpha":{alpha!r},'
+                    f'"alpha_deg":{math.degrees(alpha)!r},"magnitude":{mag!r},'
+                    f'"magnitude_ut":{mag * T_TO_UT!r},')
+        else:
+            text = (f'{{"t":{_n(t)},"seq":{d.seq},"flagged":{flag},"alpha":{_n(alpha)},'
+                    f'"alpha_deg":{_n(math.degrees(alpha))},"magnitude":{_n(mag)},'
+                    f'"magnitude_ut":{_n(mag * T_TO_UT)},')
+        self._raw(robot, ch.DETECTION, f'{text}"distance":{_n(d.distance)},"v":{_n(v)}}}',
+                  log_ns)
 
     def wheel_target(self, robot: str, t: float, left: float, right: float,
                      max_decel: float, reason: str, log_ns: int) -> None:
         seq = self._next_seq(robot, ch.WHEEL_TARGET.name)
-        decel = max_decel if math.isfinite(max_decel) else 1e9
-        self._raw(robot, ch.WHEEL_TARGET, (
-            f'{{"t":{_n(t)},"seq":{seq},"left":{_n(left)},"right":{_n(right)},'
-            f'"max_decel":{_n(decel)},"reason":{json.dumps(reason)}}}'), log_ns)
+        decel = max_decel if _isfinite(max_decel) else 1e9
+        if _isfinite(t + left + right):
+            text = (f'{{"t":{t!r},"seq":{seq},"left":{left!r},"right":{right!r},'
+                    f'"max_decel":{decel!r},"reason":{_s(reason)}}}')
+        else:
+            text = (f'{{"t":{_n(t)},"seq":{seq},"left":{_n(left)},"right":{_n(right)},'
+                    f'"max_decel":{_n(decel)},"reason":{_s(reason)}}}')
+        self._raw(robot, ch.WHEEL_TARGET, text, log_ns)
 
     def transition(self, robot: str, wire: Mapping[str, Any], log_ns: int) -> None:
         """A protocol transition in its event wire form (`journal.TransitionEvent`)."""
@@ -250,6 +336,8 @@ class Recording:
     # ---------------------------------------------------------------- closing
 
     def close(self) -> None:
+        """Do the queued writes, then finish the file (and stop a live server)."""
+        self.flush()
         if self._server is not None:
             self._server.stop()
             self._server = None
