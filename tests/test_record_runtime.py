@@ -18,6 +18,7 @@ from virgort.harness import load_and_run
 from virgort.messages import MagSample
 from virgort.record import channels as ch
 from virgort.record.reader import load
+from virgort.record.writer import sim_ns
 
 SCEN = ROOT / "config" / "scenarios"
 PAPER_RIGHT = SCEN / "paper_right.toml"
@@ -84,6 +85,18 @@ def test_one_verdict_per_consumed_sample_and_replay_reproduces_them(paper_right)
             d.data["flagged"], d.data["alpha"], d.data["magnitude"])
         flagged += out.flagged
     assert flagged > 0  # the obstacle was seen: the comparison covers flagged verdicts
+
+
+def test_log_times_are_the_times_of_the_events_not_of_the_writes(paper_right) -> None:
+    """The taps queue their writes and a flush does them every 0.1 s of simulated time:
+    each wheel command and wheel target still has the simulated time it was sent at as
+    its log time (its own `t`, to the nanosecond), not the time of the flush."""
+    _, _, rec = paper_right
+    for name in ("wheels", "wheel_target"):
+        msgs = rec.stream("r1", name)
+        assert len(msgs) > 1000
+        assert [m.log_ns for m in msgs] == [sim_ns(m.data["t"]) for m in msgs], name
+        assert [m.data["seq"] for m in msgs] == list(range(1, len(msgs) + 1))
 
 
 def test_transitions_carry_the_intermediate_waypoint(paper_right) -> None:
@@ -175,7 +188,8 @@ def test_batch_record_failures_dir_that_is_a_file_is_one_line(tmp_path) -> None:
 def test_run_records_its_own_view_over_zenoh(procs, tmp_path) -> None:
     """`virgort run --record` beside `virgort sim` on loopback, a mission for a few
     seconds, SIGINT: exit 0, and the file holds the runtime-only channels, wall time as
-    log time, and the effective config (the --set flags of the run included)."""
+    log time (the time of each event, not of its queued write), the effective config
+    (the --set flags of the run included), and everything up to the stop."""
     out = tmp_path / "run.mcap"
     t0 = time.time_ns()
     p = procs(run_args=["--record", str(out)])
@@ -203,6 +217,19 @@ def test_run_records_its_own_view_over_zenoh(procs, tmp_path) -> None:
     # the last status was taken as the runtime ended, the wheels stopped
     last = rec.stream("r1", "runtime_status")[-1].data["body"]
     assert last["wheels"] == {"left_mps": 0.0, "right_mps": 0.0} and not last["running"]
+    # what was queued until the end was written (the stop is the last wheel command);
+    # no numbered stream misses a message but the samples the sensing task never
+    # consumed (its channel counts them as overwritten: docs/recording-runtime.md)
+    wheels = rec.stream("r1", "wheels")
+    assert (wheels[-1].data["left"], wheels[-1].data["right"]) == (0.0, 0.0)
+    gaps = rec.seq_gaps()
+    assert gaps[("r1", "mag")] == gaps[("r1", "detection")] <= last["channels"]["mag"]["dropped"]
+    assert all(n == 0 for (_, name), n in gaps.items() if name not in ("mag", "detection")), gaps
+    # the log time is the wall clock when the command was sent, not when it was written
+    # (every 0.1 s): log time minus the command's own stamp stays within a few ms
+    offsets = sorted(m.log_ns / 1e9 - m.data["t"] for m in wheels)
+    k = len(offsets) // 10
+    assert len(offsets) > 100 and offsets[-k] - offsets[k] < 0.02
 
 
 def test_run_record_path_that_cannot_be_written_is_one_line(tmp_path) -> None:
