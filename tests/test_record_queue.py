@@ -49,7 +49,8 @@ def test_queued_writes_wait_for_the_flush_and_keep_their_log_times_and_order(
             r.later(r.wheels, "r1", WheelCommand(i * 0.1, i, 0.03, 0.03, "track"), ns_wheels)
             queued += [("/virgo/r1/sensor/mag", ns_mag), ("/virgo/r1/drive/wheels", ns_wheels)]
         assert r.counts == {}
-        assert r.flush() == 10
+        assert r.flush(limit=3) == 3 and r.counts == {"mag": 2, "wheels": 1}  # (a slice)
+        assert r.flush() == 7
         assert r.counts == {"mag": 5, "wheels": 5}
     assert _file_order(path) == queued
     got = load(path)

@@ -45,6 +45,7 @@ STATUS_HZ = 2.0  # runtime status and loop statistics, per second of the runtime
 # the pose's own clock; the JSON pose keeps every sample. (They were half the cost.)
 FRAME_PERIOD_S = 0.04
 FLUSH_PERIOD_S = 0.1  # queued writes done this often by `sampling` (the runtime's clock)
+FLUSH_SLICE = 16  # this many at a time, letting a task that is due run between (~0.2 ms)
 
 
 class _TappedDetector(Detector):
@@ -307,14 +308,15 @@ class RuntimeTap:
 
     async def sampling(self) -> None:
         """Until cancelled (for `run`): the queued writes done every `FLUSH_PERIOD_S`
-        of the runtime's clock, and `sample` at its rate; as it ends, the last status
-        and every write queued until then."""
+        of the runtime's clock, `FLUSH_SLICE` at a time, and `sample` at its rate; as
+        it ends, the last status and every write queued until then."""
         assert self._clock is not None
         clock = self._clock
         try:
             while True:
                 self.sample(clock.now())
-                self.rec.flush()
+                while self.rec.flush(FLUSH_SLICE) == FLUSH_SLICE:
+                    await clock.sleep(0.0)
                 await clock.sleep(FLUSH_PERIOD_S)
         finally:
             self.sample(clock.now(), force=True)

@@ -168,13 +168,13 @@ class Recording:
         if len(self._later) > LATER_MAX:
             self.flush()
 
-    def flush(self) -> int:
-        """Do the queued writes, in the order queued; returns how many. A write that
-        raises is counted (and logged once) and the others go on."""
+    def flush(self, limit: int | None = None) -> int:
+        """Do the queued writes (at most `limit` of them), in the order queued; returns
+        how many. A write that raises is counted (and logged once) and the others go on."""
         done = 0
         with self._flushing:  # (one flusher at a time keeps the order)
             pop = self._later.popleft
-            while self._later:
+            while self._later and (limit is None or done < limit):
                 write, args = pop()
                 done += 1
                 try:
