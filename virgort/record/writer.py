@@ -65,7 +65,6 @@ def _n(x: float | None) -> str:
     return repr(float(x)) if x is not None and math.isfinite(x) else "null"
 
 
-_isfinite = math.isfinite
 _STR_JSON: dict[str, str] = {}  # the few reasons the runtime gives, each encoded once
 
 
@@ -213,33 +212,19 @@ class Recording:
         self._channel(robot, spec).log(text.encode(), log_time=log_ns)
         self.counts[spec.name] = self.counts.get(spec.name, 0) + 1
 
-    # The 50–100 Hz streams' text: one f-string, every number by `repr` once one sum
-    # shows them all finite (NaN and ±inf propagate through it; an overflowing sum only
-    # takes the careful way); else each by `_n` (null for those).
-
     def mag(self, robot: str, s: MagSample, log_ns: int) -> None:
-        t, bx, by, bz, yaw, rate = s.t, s.bx, s.by, s.bz, s.yaw, s.yaw_rate
-        if _isfinite(t + bx + by + bz + yaw + rate):
-            text = (f'{{"t":{t!r},"seq":{s.seq},"bx":{bx!r},"by":{by!r},"bz":{bz!r},'
-                    f'"bx_ut":{bx * T_TO_UT!r},"by_ut":{by * T_TO_UT!r},'
-                    f'"bz_ut":{bz * T_TO_UT!r},"yaw":{yaw!r},"yaw_rate":{rate!r}}}')
-        else:
-            text = (f'{{"t":{_n(t)},"seq":{s.seq},"bx":{_n(bx)},"by":{_n(by)},'
-                    f'"bz":{_n(bz)},"bx_ut":{_n(bx * T_TO_UT)},"by_ut":{_n(by * T_TO_UT)},'
-                    f'"bz_ut":{_n(bz * T_TO_UT)},"yaw":{_n(yaw)},"yaw_rate":{_n(rate)}}}')
-        self._raw(robot, ch.MAG, text, log_ns)
+        self._raw(robot, ch.MAG, (
+            f'{{"t":{_n(s.t)},"seq":{s.seq},"bx":{_n(s.bx)},"by":{_n(s.by)},'
+            f'"bz":{_n(s.bz)},"bx_ut":{_n(s.bx * T_TO_UT)},"by_ut":{_n(s.by * T_TO_UT)},'
+            f'"bz_ut":{_n(s.bz * T_TO_UT)},"yaw":{_n(s.yaw)},"yaw_rate":{_n(s.yaw_rate)}}}'),
+            log_ns)
 
     def pose(self, robot: str, p: Pose, log_ns: int, *, frames: bool = True) -> None:
         """The pose (JSON), and with `frames` also as PoseInFrame and FrameTransform (a
         caller may thin those out: the 3D panel needs no 100 Hz, and they cost most)."""
-        t, x, y, yaw, v, omega = p.t, p.x, p.y, p.yaw, p.v, p.omega
-        if _isfinite(t + x + y + yaw + v + omega):
-            text = (f'{{"t":{t!r},"seq":{p.seq},"x":{x!r},"y":{y!r},"yaw":{yaw!r},'
-                    f'"v":{v!r},"omega":{omega!r}}}')
-        else:
-            text = (f'{{"t":{_n(t)},"seq":{p.seq},"x":{_n(x)},"y":{_n(y)},"yaw":{_n(yaw)},'
-                    f'"v":{_n(v)},"omega":{_n(omega)}}}')
-        self._raw(robot, ch.POSE, text, log_ns)
+        self._raw(robot, ch.POSE, (
+            f'{{"t":{_n(p.t)},"seq":{p.seq},"x":{_n(p.x)},"y":{_n(p.y)},"yaw":{_n(p.yaw)},'
+            f'"v":{_n(p.v)},"omega":{_n(p.omega)}}}'), log_ns)
         if not frames:
             return
         ts = _ts(log_ns)
@@ -259,14 +244,9 @@ class Recording:
             "counters": dict(s.counters)}, log_ns)
 
     def wheels(self, robot: str, c: WheelCommand, log_ns: int) -> None:
-        t, left, right = c.t, c.left, c.right
-        if _isfinite(t + left + right):
-            text = (f'{{"t":{t!r},"seq":{c.seq},"left":{left!r},"right":{right!r},'
-                    f'"reason":{_s(c.reason)}}}')
-        else:
-            text = (f'{{"t":{_n(t)},"seq":{c.seq},"left":{_n(left)},"right":{_n(right)},'
-                    f'"reason":{_s(c.reason)}}}')
-        self._raw(robot, ch.WHEELS, text, log_ns)
+        self._raw(robot, ch.WHEELS, (
+            f'{{"t":{_n(c.t)},"seq":{c.seq},"left":{_n(c.left)},"right":{_n(c.right)},'
+            f'"reason":{_s(c.reason)}}}'), log_ns)
 
     def runtime_status(self, robot: str, t: float, seq: int, body: Mapping[str, Any],
                        log_ns: int) -> None:
@@ -280,30 +260,19 @@ class Recording:
     # ---------------------------------------------------------------- runtime's view
 
     def detection(self, robot: str, d: Detection, v: float | None, log_ns: int) -> None:
-        t, alpha, mag = d.t, d.alpha, d.magnitude
-        flag = "true" if d.flagged else "false"
-        if _isfinite(t + alpha + mag):
-            text = (f'{{"t":{t!r},"seq":{d.seq},"flagged":{flag},"alpha":{alpha!r},'
-                    f'"alpha_deg":{math.degrees(alpha)!r},"magnitude":{mag!r},'
-                    f'"magnitude_ut":{mag * T_TO_UT!r},')
-        else:
-            text = (f'{{"t":{_n(t)},"seq":{d.seq},"flagged":{flag},"alpha":{_n(alpha)},'
-                    f'"alpha_deg":{_n(math.degrees(alpha))},"magnitude":{_n(mag)},'
-                    f'"magnitude_ut":{_n(mag * T_TO_UT)},')
-        self._raw(robot, ch.DETECTION, f'{text}"distance":{_n(d.distance)},"v":{_n(v)}}}',
-                  log_ns)
+        self._raw(robot, ch.DETECTION, (
+            f'{{"t":{_n(d.t)},"seq":{d.seq},"flagged":{"true" if d.flagged else "false"},'
+            f'"alpha":{_n(d.alpha)},"alpha_deg":{_n(math.degrees(d.alpha))},'
+            f'"magnitude":{_n(d.magnitude)},"magnitude_ut":{_n(d.magnitude * T_TO_UT)},'
+            f'"distance":{_n(d.distance)},"v":{_n(v)}}}'), log_ns)
 
     def wheel_target(self, robot: str, t: float, left: float, right: float,
                      max_decel: float, reason: str, log_ns: int) -> None:
         seq = self._next_seq(robot, ch.WHEEL_TARGET.name)
-        decel = max_decel if _isfinite(max_decel) else 1e9
-        if _isfinite(t + left + right):
-            text = (f'{{"t":{t!r},"seq":{seq},"left":{left!r},"right":{right!r},'
-                    f'"max_decel":{decel!r},"reason":{_s(reason)}}}')
-        else:
-            text = (f'{{"t":{_n(t)},"seq":{seq},"left":{_n(left)},"right":{_n(right)},'
-                    f'"max_decel":{_n(decel)},"reason":{_s(reason)}}}')
-        self._raw(robot, ch.WHEEL_TARGET, text, log_ns)
+        decel = max_decel if math.isfinite(max_decel) else 1e9
+        self._raw(robot, ch.WHEEL_TARGET, (
+            f'{{"t":{_n(t)},"seq":{seq},"left":{_n(left)},"right":{_n(right)},'
+            f'"max_decel":{_n(decel)},"reason":{_s(reason)}}}'), log_ns)
 
     def transition(self, robot: str, wire: Mapping[str, Any], log_ns: int) -> None:
         """A protocol transition in its event wire form (`journal.TransitionEvent`)."""
