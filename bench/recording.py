@@ -6,9 +6,8 @@ driving), measured three ways in the same run, alternating:
 - `record process`: the plain runtime, and a `virgort record` process beside it.
 
 Per way: the runtime's CPU share (and the recorder's), the drivetrain's windowed period
-p99 from the wheel-command stamps, the runtime's own loop figures (each task's lateness
-p99 and work per cycle p50, from its status), and the file's bytes per robot-minute
-(its size over the span of its messages' log times, read back with the `mcap` reader).
+p99 from the wheel-command stamps, and the file's bytes per robot-minute (its size over
+the span of its messages' log times, read back with the `mcap` reader).
 """
 
 from __future__ import annotations
@@ -64,7 +63,6 @@ def one(way: str, window_s: float, tmp: Path, k: int) -> dict[str, Any]:
             stream.recording = False
             wall = time.monotonic() - w0
             cpu = {c.name: (cpu_seconds(c.pid) - cpu0[c.name]) / wall for c in kids}
-            tasks = _call(session, "r1", "status").get("tasks", {})
         finally:
             stream.close()
             session.close()
@@ -73,9 +71,6 @@ def one(way: str, window_s: float, tmp: Path, k: int) -> dict[str, Any]:
         "way": way, "window_s": wall,
         "runtime_cpu": cpu["run-r1"], "recorder_cpu": cpu.get("record"),
         "drivetrain_p99_ms": grid_jitter(stream.t.get("r1", []), period).get("dev_p99_ms"),
-        # the runtime's own loop figures (its last 8192 cycles per task: the whole run)
-        "late_p99_ms": {k: t.get("late_p99_ms") for k, t in tasks.items()},
-        "exec_p50_ms": {k: t.get("exec_p50_ms") for k, t in tasks.items()},
     }
     if out.exists():
         minutes = _span_minutes(out)
