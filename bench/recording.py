@@ -6,8 +6,9 @@ driving), measured three ways in the same run, alternating:
 - `record process`: the plain runtime, and a `virgort record` process beside it.
 
 Per way: the runtime's CPU share (and the recorder's), the drivetrain's windowed period
-p99 from the wheel-command stamps, and the file's bytes per robot-minute (its size over
-the span of its messages' log times, read back with the `mcap` reader).
+p99 from the wheel-command stamps, each task's work per cycle (p50, from the runtime's
+status), and the file's bytes per robot-minute (its size over the span of its messages'
+log times, read back with the `mcap` reader).
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ def one(way: str, window_s: float, tmp: Path, k: int) -> dict[str, Any]:
             stream.recording = False
             wall = time.monotonic() - w0
             cpu = {c.name: (cpu_seconds(c.pid) - cpu0[c.name]) / wall for c in kids}
+            tasks = _call(session, "r1", "status").get("tasks", {})
         finally:
             stream.close()
             session.close()
@@ -71,6 +73,9 @@ def one(way: str, window_s: float, tmp: Path, k: int) -> dict[str, Any]:
         "way": way, "window_s": wall,
         "runtime_cpu": cpu["run-r1"], "recorder_cpu": cpu.get("record"),
         "drivetrain_p99_ms": grid_jitter(stream.t.get("r1", []), period).get("dev_p99_ms"),
+        # the runtime's own work per cycle, median over its last 8192 cycles per task
+        # (the whole run: a median, so start-up hardly moves it; its p99s it does)
+        "exec_p50_ms": {k: t.get("exec_p50_ms") for k, t in tasks.items()},
     }
     if out.exists():
         minutes = _span_minutes(out)
@@ -93,10 +98,17 @@ def run(quick: bool) -> dict[str, Any]:
         return statistics.median(xs) if xs else None
 
     plain = med("plain", "runtime_cpu")
+    def med_task(way: str, task: str) -> float | None:
+        xs = [r["exec_p50_ms"][task] for r in rows
+              if r["way"] == way and r["exec_p50_ms"].get(task) is not None]
+        return statistics.median(xs) if xs else None
+
+    tasks = sorted({k for r in rows for k in r["exec_p50_ms"]})
     summary = {
         way: {"runtime_cpu": med(way, "runtime_cpu"), "recorder_cpu": med(way, "recorder_cpu"),
               "drivetrain_p99_ms": med(way, "drivetrain_p99_ms"),
-              "bytes_per_robot_minute": med(way, "bytes_per_robot_minute")}
+              "bytes_per_robot_minute": med(way, "bytes_per_robot_minute"),
+              "exec_p50_ms": {k: med_task(way, k) for k in tasks}}
         for way in WAYS}
     rr = summary["run_record"]["runtime_cpu"]
     rp = summary["record_process"]["recorder_cpu"]
