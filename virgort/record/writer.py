@@ -7,16 +7,22 @@ in the process. Channels are made on first use, per robot. Every method takes th
 time in nanoseconds (`log_ns`): wall time when recording over Zenoh, the simulated time
 when a scenario records itself. Methods may be called from any thread (Zenoh's
 callbacks): the SDK's channels are thread-safe, and making a channel takes a lock.
+
+A write can also be queued (`later`: a tuple on a deque, from any thread) and done at
+the next `flush` or at `close`, in the order queued and with the log time it was given
+then: the runtime's taps queue theirs, so the encoding is off the control loop's paths.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import threading
 import time
-from collections.abc import Mapping
+from collections import deque
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -29,7 +35,12 @@ from virgort.errors import UsageError
 from virgort.messages import Detection, MagSample, PlantStatus, Pose, WheelCommand
 from virgort.record import channels as ch
 
+log = logging.getLogger("virgort.record")
+
 T_TO_UT = 1e6
+# Queued writes past which `later` flushes at once in the caller (nobody is flushing):
+# slower for the caller, and nothing is dropped. ~20 s of one robot at nominal rates.
+LATER_MAX = 10_000
 
 
 def wall_ns() -> int:
@@ -54,6 +65,20 @@ def _n(x: float | None) -> str:
     return repr(float(x)) if x is not None and math.isfinite(x) else "null"
 
 
+_STR_JSON: dict[str, str] = {}  # the few reasons the runtime gives, each encoded once
+
+
+def _s(text: str) -> str:
+    """A string as JSON (json.dumps costs 5 µs; a wheel command's reason is one of a
+    handful, so each is encoded once)."""
+    out = _STR_JSON.get(text)
+    if out is None:
+        out = json.dumps(text)
+        if len(_STR_JSON) < 256:
+            _STR_JSON[text] = out
+    return out
+
+
 class Recording:
     """An MCAP file being written (and optionally a live Foxglove server). With `path`
     None there is no file: only the live server (`serve`) sees the channels, and the
@@ -75,6 +100,9 @@ class Recording:
         self._seq: dict[tuple[str, str], int] = {}
         self._server: Any = None
         self.counts: dict[str, int] = {}
+        self._later: deque[tuple[Callable[..., None], tuple[Any, ...]]] = deque()
+        self._flushing = threading.Lock()
+        self.failures = 0  # queued writes that raised (the writer's own guard)
         try:  # the first write: a file that opens but takes nothing (/dev/full) fails here
             self._meta(ch.META_RECORDING, {"kind": kind, "writer": "virgort"})
         except Exception as exc:
@@ -129,6 +157,33 @@ class Recording:
             n = self._seq.get(key, 0) + 1
             self._seq[key] = n
         return n
+
+    # ---------------------------------------------------------------- queued writes
+
+    def later(self, write: Callable[..., None], *args: Any) -> None:
+        """Queue `write(*args)` for the next `flush` (any thread; nothing is encoded
+        now). Past `LATER_MAX` queued, flush now instead: nothing is dropped."""
+        self._later.append((write, args))
+        if len(self._later) > LATER_MAX:
+            self.flush()
+
+    def flush(self, limit: int | None = None) -> int:
+        """Do the queued writes (at most `limit` of them), in the order queued; returns
+        how many. A write that raises is counted (and logged once) and the others go on."""
+        done = 0
+        with self._flushing:  # (one flusher at a time keeps the order)
+            pop = self._later.popleft
+            while self._later and (limit is None or done < limit):
+                write, args = pop()
+                done += 1
+                try:
+                    write(*args)
+                except Exception:
+                    self.failures += 1
+                    if self.failures == 1:
+                        log.exception("recording: a queued write failed (the others go "
+                                      "on; later failures are only counted)")
+        return done
 
     # ---------------------------------------------------------------- metadata
 
@@ -191,7 +246,7 @@ class Recording:
     def wheels(self, robot: str, c: WheelCommand, log_ns: int) -> None:
         self._raw(robot, ch.WHEELS, (
             f'{{"t":{_n(c.t)},"seq":{c.seq},"left":{_n(c.left)},"right":{_n(c.right)},'
-            f'"reason":{json.dumps(c.reason)}}}'), log_ns)
+            f'"reason":{_s(c.reason)}}}'), log_ns)
 
     def runtime_status(self, robot: str, t: float, seq: int, body: Mapping[str, Any],
                        log_ns: int) -> None:
@@ -217,7 +272,7 @@ class Recording:
         decel = max_decel if math.isfinite(max_decel) else 1e9
         self._raw(robot, ch.WHEEL_TARGET, (
             f'{{"t":{_n(t)},"seq":{seq},"left":{_n(left)},"right":{_n(right)},'
-            f'"max_decel":{_n(decel)},"reason":{json.dumps(reason)}}}'), log_ns)
+            f'"max_decel":{_n(decel)},"reason":{_s(reason)}}}'), log_ns)
 
     def transition(self, robot: str, wire: Mapping[str, Any], log_ns: int) -> None:
         """A protocol transition in its event wire form (`journal.TransitionEvent`)."""
@@ -250,6 +305,8 @@ class Recording:
     # ---------------------------------------------------------------- closing
 
     def close(self) -> None:
+        """Do the queued writes, then finish the file (and stop a live server)."""
+        self.flush()
         if self._server is not None:
             self._server.stop()
             self._server = None
