@@ -106,6 +106,12 @@ class AvoidanceConfig(Section):
         "eq. (5) P_I would not clear steel met before is chosen to clear it; 0: eq. (5) "
         "alone, s.",
     )
+    caution_ut: float = Field(
+        12.0, ge=0,
+        description="Before any flag: while the slow mean of |ΔB| (8 samples) is at or "
+        "above this, track at the careful speed (0.9 × the stability speed) for 1 s more, "
+        "so the stop that may follow is abrupt; 0: off, µT.",
+    )
     zero_alpha_turn: Literal["ccw", "cw"] = Field(
         "ccw", description="Turn direction for an obstacle dead ahead (α = 0), ccw or cw."
     )

@@ -19,6 +19,7 @@ from virgort.control.kinematics import wrap_angle
 from virgort.control.pure_pursuit import PursuitOutput, PursuitParams, pursue, spin
 from virgort.errors import ConfigError
 from virgort.messages import Pose
+from virgort.units import UT
 
 if TYPE_CHECKING:  # sections are read by attribute: the law never imports pydantic
     from virgort.config import AvoidanceConfig, ControllerConfig, DrivetrainConfig, RobotConfig
@@ -69,6 +70,9 @@ class AvoidParams:
     # Steel met in the last `memory_s` is remembered (where the detections put it) and
     # the detour's P_I is chosen to clear it (`choose_detour`); 0: eq. (5) alone.
     memory_s: float = 30.0  # s
+    # Caution before the flag (`rules.caution`): a slow |ΔB| at or above this (T) puts
+    # TRACKING at the careful speed; 0: off.
+    caution: float = 12e-6  # T
     # Derived: the pursuit law near steel (`careful_pursuit`), built once here rather
     # than looked up on every controller tick.
     careful: PursuitParams = field(init=False, repr=False, compare=False)
@@ -100,6 +104,7 @@ class AvoidParams:
             zero_alpha_turn=CCW if av.zero_alpha_turn == "ccw" else CW,
             careful_s=av.careful_s,
             memory_s=av.memory_s,
+            caution=av.caution_ut * UT,
         )
 
 

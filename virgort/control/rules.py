@@ -21,18 +21,25 @@ PROTOCOL_MODES = BUSY_MODES | {Mode.DETOUR}
 # at 5 cm (docs/control.md, "A flag that stays up").
 REARM_GROWTH = 1.3
 _SLOW_SAMPLES = 16  # the one-pole slow mean of |ΔB|
+# Caution before the flag: the one-pole mean of |ΔB| over this many samples, every sample
+# (docs/control.md, "Caution before the flag"). While it is at or above
+# `AvoidParams.caution`, TRACKING runs at the careful speed for at least CAUTION_HOLD_S.
+_NEAR_SAMPLES = 8
+CAUTION_HOLD_S = 1.0  # s
 
 
 @dataclass(frozen=True, slots=True)
 class FlagWatch:
     """The sensing side's view of the detector's flag: the last sample's flag, whether
     a flagged obstacle waits for the protocol to take it, and the slow mean of |ΔB|
-    (T) with its lowest value since the drive under a sustained flag began."""
+    (T) with its lowest value since the drive under a sustained flag began; `near` is
+    the caution's mean of |ΔB| (T), kept on every sample."""
 
     flagged: bool = False
     pending: bool = False
     slow: float | None = None
     low: float | None = None
+    near: float = 0.0
 
 
 def watch_flag(
@@ -61,10 +68,25 @@ def watch_flag(
         low = slow if watch.low is None else min(watch.low, slow)
         if slow >= REARM_GROWTH * low and abs(alpha) <= frontal:
             pending = new = True
+    near = watch.near + (magnitude - watch.near) / _NEAR_SAMPLES if params.caution else 0.0
     if (flagged is watch.flagged and pending is watch.pending and slow is None
-            and watch.slow is None and watch.low is None):
-        return watch, new  # unchanged (most samples): no new record
-    return FlagWatch(flagged, pending, slow, low), new
+            and watch.slow is None and watch.low is None and near == watch.near):
+        return watch, new  # unchanged (most samples without caution): no new record
+    return FlagWatch(flagged, pending, slow, low, near), new
+
+
+def caution(state: AvoidState, watch: FlagWatch, t: float, params: AvoidParams
+            ) -> AvoidState | None:
+    """Steel may be near before the flag rises: while the caution mean of |ΔB| is at or
+    above `params.caution`, keep the careful speed on for CAUTION_HOLD_S more (the state
+    to send), so that a flag that follows stops the ball abruptly rather than braking.
+    None: nothing to change (off, below the level, or refreshed less than half a hold
+    ago)."""
+    if not params.caution or watch.near < params.caution:
+        return None
+    if state.careful_until >= t + CAUTION_HOLD_S / 2:
+        return None
+    return replace(state, careful_until=t + CAUTION_HOLD_S)
 
 
 def obstacle_taken(watch: FlagWatch) -> FlagWatch:

@@ -285,14 +285,14 @@ class Runtime:
         v = None if pose_item is None else pose_item.value.v
         det = self.detector.update(sample, v)
         self.links.detection.send(det)
-        tuning = self._tuning
+        tuning, state = self._tuning, self._avoid_state()
         self._watch, new = rules.watch_flag(self._watch, det.flagged, det.magnitude, det.alpha,
-                                         v, self._avoid_state().mode, tuning.avoid,
-                                         tuning.frontal)
+                                         v, state.mode, tuning.avoid, tuning.frontal)
         if new:
-            pose_item = self.ports.pose.peek()
             self.journal.detection(jr.DetectionRecord.of(
                 now, det, None if pose_item is None else pose_item.value))
+        if careful := rules.caution(state, self._watch, now, tuning.avoid):
+            self.links.avoid.send(careful)  # steel may be near: slow down before a flag
         if det.flagged and self._watch.pending:
             self._on_obstacle(now, det.alpha)
 
