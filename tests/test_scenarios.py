@@ -39,8 +39,10 @@ def test_paper_scenario_reaches_target_turning_away(name: str, turn: str, tmp_pa
 
 
 def test_fast_approach_brakes_and_does_not_tumble() -> None:
-    """Above the stability threshold the robot brakes first and the ball stays upright."""
-    res = virgort("scenario", str(SCEN / "fast_approach.toml"), "--json", "--quiet")
+    """Above the stability threshold the robot brakes first and the ball stays upright
+    (the caution before the flag off, so the flag meets the robot at cruise)."""
+    res = virgort("scenario", str(SCEN / "fast_approach.toml"), "--json", "--quiet",
+                  "--set", "avoidance.caution_ut=0")
     s = json.loads(res.stdout)
     assert res.returncode == 0, s
     assert s["avoidance_events"][0]["braked"] is True
@@ -48,11 +50,25 @@ def test_fast_approach_brakes_and_does_not_tumble() -> None:
     assert not s["tumbled"]
 
 
+def test_fast_approach_with_caution_stops_abruptly_further_out() -> None:
+    """With the caution before the flag (the default) the field's rise slows the robot
+    below the stability speed before the flag: the stop is abrupt, the ball upright,
+    and the clearance larger (2.38 cm against 1.16 braked)."""
+    res = virgort("scenario", str(SCEN / "fast_approach.toml"), "--json", "--quiet")
+    s = json.loads(res.stdout)
+    assert res.returncode == 0, s
+    first = s["avoidance_events"][0]
+    assert first["braked"] is False and first["speed_at_detection_mps"] <= 0.04
+    assert not s["tumbled"] and s["min_clearance_cm"] > 2.0
+
+
 def test_fast_approach_without_slow_down_tumbles() -> None:
     """With the stability threshold at the motors' top speed (above the 6 cm/s cruise)
-    the stop is abrupt, the tumble model fires and the run fails with exit code 1."""
+    the stop is abrupt, the tumble model fires and the run fails with exit code 1. (The
+    caution off: with it on, its own slow-down from 6 to 5.6 cm/s, abrupt since the robot
+    believes it is below the stability speed, tumbles the ball before the flag.)"""
     res = virgort("scenario", str(SCEN / "fast_approach.toml"), "--json", "--quiet",
-                  "--set", "avoidance.stability_speed_mps=0.062")
+                  "--set", "avoidance.stability_speed_mps=0.062", "--set", "avoidance.caution_ut=0")
     s = json.loads(res.stdout)
     assert res.returncode == 1
     assert s["tumbled"] is True and s["avoidance_events"][0]["braked"] is False
