@@ -26,9 +26,6 @@ _SLOW_SAMPLES = 16  # the one-pole slow mean of |ΔB|
 # `AvoidParams.caution`, TRACKING runs at the careful speed for at least CAUTION_HOLD_S.
 _NEAR_SAMPLES = 8
 CAUTION_HOLD_S = 1.0  # s
-# In DETOUR, an unflagged caution mean this many times `caution` (24 µT at 12) that has
-# grown REARM_GROWTH from its lowest is a new obstacle (`watch_flag`).
-DETOUR_LEVEL = 2.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,15 +33,13 @@ class FlagWatch:
     """The sensing side's view of the detector's flag: the last sample's flag, whether
     a flagged obstacle waits for the protocol to take it, and the slow mean of |ΔB|
     (T) with its lowest value since the drive under a sustained flag began; `near` is
-    the caution's mean of |ΔB| (T), kept on every sample, and `near_low` its lowest
-    value in DETOUR while no flag is up."""
+    the caution's mean of |ΔB| (T), kept on every sample."""
 
     flagged: bool = False
     pending: bool = False
     slow: float | None = None
     low: float | None = None
     near: float = 0.0
-    near_low: float | None = None
 
 
 def watch_flag(
@@ -58,14 +53,7 @@ def watch_flag(
     until the protocol takes it (e.g. after an e-stop is reset, or a goto arrives). A
     flag that stays up has no rising edge: if, while the robot drives on under it
     (TRACKING, DETOUR), |ΔB| keeps growing, i.e. the eq. 6 distance keeps shrinking,
-    with α within `frontal` (rad), it is taken again.
-
-    In DETOUR the detector may be blind: right after the avoidance turn its margin (what
-    the yaw compensation may still get wrong, docs/detector.md, "The cold start") lifts
-    the threshold by tens of µT, and the second box of a gap is met unflagged. There an
-    unflagged caution mean of at least DETOUR_LEVEL × `caution` that has grown by
-    REARM_GROWTH from its lowest in the detour, with α within `frontal`, while driving,
-    is a new obstacle too (pending, recorded) though no flag is up."""
+    with α within `frontal` (rad), it is taken again."""
     rising = flagged and not watch.flagged
     pending = (mode not in BUSY_MODES) if rising else watch.pending
     if not flagged:
@@ -81,19 +69,10 @@ def watch_flag(
         if slow >= REARM_GROWTH * low and abs(alpha) <= frontal:
             pending = new = True
     near = watch.near + (magnitude - watch.near) / _NEAR_SAMPLES if params.caution else 0.0
-    near_low: float | None = None
-    if (mode is Mode.DETOUR and not flagged and params.caution and v is not None
-            and v > params.stopped_speed):
-        near_low = near if watch.near_low is None else min(watch.near_low, near)
-        if (near >= DETOUR_LEVEL * params.caution and near >= REARM_GROWTH * near_low
-                and abs(alpha) <= frontal):
-            pending = new = True
-            near_low = None
     if (flagged is watch.flagged and pending is watch.pending and slow is None
-            and watch.slow is None and watch.low is None and near == watch.near
-            and near_low is None and watch.near_low is None):
+            and watch.slow is None and watch.low is None and near == watch.near):
         return watch, new  # unchanged (most samples without caution): no new record
-    return FlagWatch(flagged, pending, slow, low, near, near_low), new
+    return FlagWatch(flagged, pending, slow, low, near), new
 
 
 def caution(state: AvoidState, watch: FlagWatch, t: float, params: AvoidParams

@@ -293,7 +293,7 @@ class Runtime:
                 now, det, None if pose_item is None else pose_item.value))
         if careful := rules.caution(state, self._watch, now, tuning.avoid):
             self.links.avoid.send(careful)  # steel may be near: slow down before a flag
-        if self._watch.pending:
+        if det.flagged and self._watch.pending:
             self._on_obstacle(now, det.alpha)
 
     def _on_obstacle(self, now: float, alpha: float) -> None:
