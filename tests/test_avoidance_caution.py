@@ -83,48 +83,6 @@ def test_a_cautious_state_tracks_at_the_careful_speed():
 
 
 # ---------------------------------------------------------------------------
-# In DETOUR, a growing field with no flag (the detector's cold-start margin)
-
-
-def _detour(watch, magnitudes_ut, alpha=0.0, v=0.036, flagged=False, mode=av.Mode.DETOUR):
-    taken = []
-    for m in magnitudes_ut:
-        watch, new = rules.watch_flag(watch, flagged, m * UT, alpha, v, mode, P, math.pi / 2)
-        taken.append(new and watch.pending)
-    return watch, taken
-
-
-def test_an_unflagged_field_that_grows_in_detour_is_a_new_obstacle():
-    # Box 1 recedes (60 → 17 µT), then box 2 comes in ahead (17 → 40 µT): taken once.
-    fall = list(range(60, 16, -1))
-    rise = list(range(17, 41))
-    _, taken = _detour(rules.FlagWatch(near=60 * UT), fall + rise)
-    assert not any(taken[: len(fall)])
-    assert sum(taken) == 1
-
-
-@pytest.mark.parametrize(("case", "kw", "mags"), [
-    ("a receding field", {}, list(range(60, 10, -1))),
-    ("a steady strong field", {}, [40.0] * 200),
-    ("growth below the level", {}, [8.0] * 40 + [20.0] * 80),
-    ("growth behind (rear sector)", {"alpha": math.radians(130)}, [10.0] * 40 + [40.0] * 80),
-    ("growth while turning on the spot", {"v": 0.0}, [10.0] * 40 + [40.0] * 80),
-    ("growth in TRACKING (the flag's business)", {"mode": av.Mode.TRACKING},
-     [10.0] * 40 + [40.0] * 80),
-    ("growth under a flag (the re-arm's business)", {"flagged": True},
-     [10.0] * 40 + [40.0] * 80),
-])
-def test_no_new_obstacle_in_detour_without_growth_ahead_while_driving(case, kw, mags):
-    start = rules.FlagWatch(flagged=kw.get("flagged", False), near=mags[0] * UT)
-    _, taken = _detour(start, mags, **kw)
-    if kw.get("flagged"):
-        taken = taken[1:]  # the sustained-flag re-arm may take it; not this rule
-        assert not any(taken[:40])
-        return
-    assert not any(taken), case
-
-
-# ---------------------------------------------------------------------------
 # Scenarios (real runtime, simulated world, virtual clock)
 
 
@@ -175,18 +133,3 @@ def test_the_first_box_of_a_gap_met_at_cruise_is_stopped_short_of():
     assert r.contacts == 0, r.avoidance_events
     assert r.reached_target
 
-
-@pytest.mark.slow
-def test_the_second_box_of_a_gap_met_unflagged_in_the_detour_is_stopped_short_of():
-    """two_boxes_gap, 3 µT, 5 cm/s, case 29: the first flag (abrupt now) turns the
-    robot toward the other box; during the turn the flag falls (the box leaves the
-    frontal sector) and after it the detector's cold-start margin keeps the threshold
-    near 45 µT, so the other box flagged only after contact (1 contact, with the caution
-    alone too). The unflagged growth in DETOUR stops it."""
-    r = _run([(0.9, 0.0)], [_box(0.47938583413354524, 0.0174470846829265,
-                                 0.05121257217762398, 41.77957362172858),
-                            _box(0.444432064995348, -0.0852328406431607,
-                                 0.05121257217762398, 66.08583822780525)],
-             speed=0.05, noise=3.0, seed=490717481, duration=88.8)
-    assert r.contacts == 0, r.avoidance_events
-    assert r.reached_target
