@@ -88,3 +88,25 @@ def test_multi_robot_toml_ends_without_contact() -> None:
     assert [r.contacts for r in robots] == [0, 0, 0]
     assert all(r.reached_target for r in robots), [r.mission_state for r in robots]
     assert any(r.right_of_way for r in robots)
+
+
+def test_a_flag_near_a_known_neighbour_turns_away_from_where_it_is() -> None:
+    """A shallow (35°) crossing (bench.swarm crossing case 4): the one that stood on got
+    a magnetic flag from the other, which had stopped to give way ahead and to its
+    right; the field read as coming from its left (α ≈ +88°), so the protocol turned it
+    right, into the other (1 contact each). With the neighbour's pose, it turns away
+    from where the neighbour is."""
+    scen = Scenario.model_validate({
+        "name": "shallow-crossing",
+        "robots": [
+            {"id": "r1", "x_m": -0.34, "y_m": 0.0, "heading_deg": 0.0,
+             "cruise_speed_mps": 0.03, "waypoints": [{"x_m": 0.35, "y_m": 0.0}]},
+            {"id": "r2", "x_m": -0.2479, "y_m": -0.1736, "heading_deg": 35.0072,
+             "cruise_speed_mps": 0.03, "waypoints": [{"x_m": 0.2867, "y_m": 0.2008}]},
+        ],
+        "sim": {"seed": 921385094, "duration_s": 90.0, "mag_noise_ut": 3.0},
+    })
+    robots = run_scenario(scen, scenario_config(scen)).robots
+    assert [r.contacts for r in robots] == [0, 0], [(r.robot, r.avoidance_events)
+                                                   for r in robots]
+    assert all(r.reached_target for r in robots)

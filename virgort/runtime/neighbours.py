@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from virgort.config import RightOfWayConfig
 from virgort.control import avoidance as av
+from virgort.control.kinematics import wrap_angle
 from virgort.control.pure_pursuit import pursue
 from virgort.control.right_of_way import Body, Decision, Duty, RightOfWayParams, decide
 from virgort.messages import Pose
@@ -37,6 +38,9 @@ IDLE_AFTER_S = 5.0
 # by default, so the two pass outside the ~14 cm at which they flag each other
 # magnetically (a flag would start a stop-turn-go in the middle of the manoeuvre).
 KEEP_RIGHT_FACTOR = 1.5
+# A flag is taken for a neighbour's when one with a fresh pose is this near (centres, m):
+# robots flag each other from about 14 cm.
+EXPLAINS_M = 0.20
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,6 +89,24 @@ def body(seen: Seen, now: float, cruise: float) -> Body | None:
     if now - seen.moved > IDLE_AFTER_S:
         return None
     return Body(seen.rid, pose.x, pose.y, pose.yaw, cruise, moving=False)
+
+
+def flag_bearing(rule: RightOfWay | None, neighbours: Neighbours, now: float, pose: Pose,
+                 alpha: float) -> float:
+    """The bearing a flag's stop-turn-go turns away from (rad, from the heading): the
+    detector's α, unless a neighbour with a fresh pose is within EXPLAINS_M, ahead of
+    abeam; then that neighbour's true bearing (the nearest one's). Another robot's
+    field can read as coming from the wrong side (docs/detector.md); its pose cannot."""
+    if rule is None:
+        return alpha
+    best: tuple[float, float] | None = None
+    for s in neighbours.fresh(now, rule.max_age):
+        dx, dy = s.pose.x - pose.x, s.pose.y - pose.y
+        d = math.hypot(dx, dy)
+        b = wrap_angle(math.atan2(dy, dx) - pose.yaw)
+        if d <= EXPLAINS_M and abs(b) <= math.pi / 2 and (best is None or d < best[0]):
+            best = (d, b)
+    return alpha if best is None else best[1]
 
 
 def duty_of(target: Stamped[av.WheelTarget] | None) -> str | None:

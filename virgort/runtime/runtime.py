@@ -302,13 +302,13 @@ class Runtime:
         if pose_item is None:
             return
         pose = pose_item.value
+        alpha = nb.flag_bearing(self._tuning.right_of_way, self.ports.neighbours, now, pose, alpha)
         new, out, ev = av.on_detection(self._avoid_state(), now, pose, alpha, self.p)
         if out is None:
             return
         self._watch = rules.obstacle_taken(self._watch)
         self.links.avoid.send(new)
-        # The stop goes out now, not at the controller's next tick.
-        self.drivetrain.interrupt(now, self.clock.now(), out,
+        self.drivetrain.interrupt(now, self.clock.now(), out,  # now, not at the next tick
                                   self.links.wheels.statistics().sent)
         if ev is not None:
             self.journal.transition(self.clock.now(), ev)
