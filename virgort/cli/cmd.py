@@ -1,9 +1,12 @@
 """`virgort cmd`: send one remote command to a robot's runtime and print the reply
-(`wait-idle` polls its status until the mission ends; `call` sends a raw payload)."""
+(`wait-idle` waits for the mission's end; `call` sends a raw payload). Every verb goes
+through `virgort.client` on the session the flags describe, in one `asyncio.run`: the
+CLI and scripts share one code path."""
 
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import math
 import sys
@@ -13,11 +16,10 @@ from typing import Any
 import zenoh
 
 from virgort.cli import fleet_cmd
-from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE
+from virgort.cli.common import EXIT_OK, EXIT_USAGE
 from virgort.cli.remote import remote_from_args
+from virgort.client import NoReply, ProtocolError, Robot, connect
 from virgort.errors import CommandError, UsageError
-from virgort.outcome import MissionOutcome
-from virgort.transport import client
 from virgort.transport.keys import VERB_RE, VERBS
 from virgort.transport.replies import PRIORITY_VERBS
 from virgort.transport.session import add_session_args, open_session
@@ -98,10 +100,10 @@ def _request(verb: str, rest: list[str]) -> tuple[str, Any]:
     return verb, None
 
 
-def _call_retrying(session: zenoh.Session, rid: str, verb: str, body: Any, raw: bytes | None,
-                   timeout_s: float) -> dict[str, Any]:
-    """One command; while nobody answers yet (routes still forming just after the session
-    opened), ask again until `timeout_s`. An empty answer means it was not delivered.
+async def call_retrying(robot: Robot, verb: str, body: Any, raw: bytes | None,
+                        timeout_s: float) -> dict[str, Any]:
+    """One command through `robot` (`Robot.call`); while nobody answers yet (routes
+    still forming just after the session opened), ask again until `timeout_s`.
     `estop` and `stop` are also asked again while the answer is `busy` (an older runtime
     rate-limits them with everything else): a stop must get through."""
     t0 = time.monotonic()
@@ -109,24 +111,36 @@ def _call_retrying(session: zenoh.Session, rid: str, verb: str, body: Any, raw: 
     while True:
         left = deadline - time.monotonic()
         try:
-            reply = client.call(session, rid, verb, body, raw=raw, timeout_s=max(0.2, left))
-        except CommandError as exc:
+            reply = await robot.call(verb, body, raw=raw, timeout=max(0.2, left))
+        except NoReply as exc:
             if time.monotonic() + 0.1 >= deadline:
-                if exc.code != "internal":
-                    raise
                 raise CommandError(
-                    "internal", f"no reply from {rid}/cmd/{verb} in "
+                    "internal", f"no reply from {robot.robot_id}/cmd/{verb} in "
                     f"{time.monotonic() - t0:.1f} s (runtime not running, or access denied)"
                 ) from exc
-            time.sleep(0.1)
+            await asyncio.sleep(0.1)
             continue
+        except ProtocolError as exc:
+            raise CommandError("internal", str(exc)) from exc
         busy = not reply.get("ok") and (reply.get("error") or {}).get("code") == "busy"
         if not (busy and verb in PRIORITY_VERBS) or time.monotonic() + 0.02 >= deadline:
             return reply
-        time.sleep(0.02)
+        await asyncio.sleep(0.02)
 
 
-def _print_reply(reply: dict[str, Any], as_json: bool) -> None:
+async def _send(session: zenoh.Session, rid: str, verb: str, body: Any, raw: bytes | None,
+                timeout_s: float) -> dict[str, Any]:
+    async with connect(rid, session=session, reply_timeout=timeout_s) as robot:
+        return await call_retrying(robot, verb, body, raw, timeout_s)
+
+
+def _call_retrying(session: zenoh.Session, rid: str, verb: str, body: Any, raw: bytes | None,
+                   timeout_s: float) -> dict[str, Any]:
+    """`call_retrying` on `session` from code with no loop running (one `asyncio.run`)."""
+    return asyncio.run(_send(session, rid, verb, body, raw, timeout_s))
+
+
+def print_reply(reply: dict[str, Any], as_json: bool) -> None:
     if as_json:
         json.dump(reply, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -209,7 +223,8 @@ def cmd_cmd(args: argparse.Namespace) -> int:
     timeout_s = remote.reply_timeout_s if args.timeout is None else args.timeout
     if fleet:
         with open_session(zc) as session:
-            return fleet_cmd.run_fleet(session, chunk, args.verb, timeout_s, args.json)
+            return asyncio.run(fleet_cmd.run_fleet(session, chunk, args.verb, timeout_s,
+                                                   args.json))
     try:
         if args.verb == "call":
             call_verb, raw = _call_payload(args)
@@ -218,58 +233,25 @@ def cmd_cmd(args: argparse.Namespace) -> int:
             sys.stdout.write(json.dumps(reply, separators=(",", ":")) + "\n")
             return EXIT_OK if reply.get("ok") else EXIT_USAGE
         if args.verb == "wait-idle":
+            from virgort.cli import wait_idle  # (it imports this module)
+
             with open_session(zc) as session:
-                return _wait_idle(session, rid, 60.0 if args.timeout is None else args.timeout,
-                                  remote.reply_timeout_s, args.json, args.mission)
+                return wait_idle.wait_idle(session, rid, 60.0 if args.timeout is None
+                                           else args.timeout, remote.reply_timeout_s,
+                                           args.json, args.mission)
         verb, body = _request(args.verb, args.args)
         with open_session(zc) as session:
             reply = _call_retrying(session, rid, verb, body, None, timeout_s)
     except (UsageError, CommandError) as exc:
         sys.stderr.write(f"virgort cmd: error: {exc}\n")
         return EXIT_USAGE
-    _print_reply(reply, args.json)
+    print_reply(reply, args.json)
     return EXIT_OK if reply.get("ok") else EXIT_USAGE
 
 
 def _wait_idle(session: zenoh.Session, rid: str, timeout: float, reply_timeout: float,
                as_json: bool, mission: int | None = None) -> int:
-    """Poll status until the mission is no longer active: 0 reached, 1 not, 2 timeout.
-    With `mission`, wait for that one: an older one still shown is waited past, a newer
-    one means it was superseded (1). Timeout 0: one status check."""
-    deadline = time.monotonic() + timeout
-    status: dict[str, Any] = {}
-    first = True
-    while True:
-        # The first check may take the whole reply timeout (routes still forming).
-        wait = reply_timeout if first else min(reply_timeout,
-                                               max(0.2, deadline - time.monotonic()))
-        first = False
-        try:
-            reply = _call_retrying(session, rid, "status", None, None, wait)
-        except CommandError as exc:
-            sys.stderr.write(f"virgort cmd: error: {exc}\n")
-            return EXIT_USAGE
-        busy = not reply.get("ok") and (reply.get("error") or {}).get("code") == "busy"
-        if not reply.get("ok") and not busy:
-            _print_reply(reply, as_json)
-            return EXIT_USAGE
-        if not busy:
-            status = reply.get("data") or {}
-            m = status.get("mission") or {}
-            state, mid = m.get("state"), m.get("id")
-            if mission is not None and isinstance(mid, int) and mid > mission:
-                state = "superseded"
-            waiting = state == MissionOutcome.ACTIVE or (
-                mission is not None and isinstance(mid, int) and mid < mission)
-            if not waiting:
-                out = {"state": state, "mission": mid, "pose": status.get("pose"),
-                       "safe_stop": status.get("safe_stop"), "estop": status.get("estop")}
-                sys.stdout.write(json.dumps(out, indent=2 if as_json else None) + "\n")
-                return EXIT_OK if state == MissionOutcome.REACHED else EXIT_FAIL
-        if time.monotonic() + 0.2 >= deadline:
-            break
-        time.sleep(0.2)
-    what = "mission" if mission is None else f"mission {mission}"
-    sys.stderr.write(f"virgort cmd: error: wait-idle: {what} still active after "
-                     f"{timeout:g} s\n")
-    return EXIT_USAGE
+    """`wait_idle.wait_idle` (kept under the name tests and older scripts use)."""
+    from virgort.cli import wait_idle
+
+    return wait_idle.wait_idle(session, rid, timeout, reply_timeout, as_json, mission)

@@ -24,7 +24,8 @@ import zenoh
 from virgort.client.errors import ClientClosed, ClientError
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"  # virgort's default discovery endpoint
-RETRY_EMPTY_S = 0.05  # an empty answer that came back at once is asked again after this
+RETRY_EMPTY_S = 0.05  # an empty answer that came back at once is asked again after this,
+RETRY_FIRST_S = 0.002  # the first time after only this (doubled each time)
 
 OnRaw = Callable[[str, bytes], None]
 
@@ -186,10 +187,13 @@ async def ask(session: zenoh.Session, key: str, payload: bytes | None,
 
     An empty answer that comes back at once means the query reached no one: on a
     session opened moments ago the routes are still forming, so it is asked again
-    (every 50 ms) until `timeout`. An empty answer after a full wait is not asked again
-    (the query may have been delivered).
+    (after 2 ms, then twice as long each time up to 50 ms: routes usually form within a
+    few ms, and `virgort cmd`, which opens its session just before, should not wait
+    longer) until `timeout`. An empty answer after a full wait is not asked again (the
+    query may have been delivered).
     """
     deadline = time.monotonic() + timeout
+    pause = RETRY_FIRST_S
     while True:
         asked = time.monotonic()
         left = deadline - asked
@@ -197,9 +201,53 @@ async def ask(session: zenoh.Session, key: str, payload: bytes | None,
         if got:
             return got[0][1]
         now = time.monotonic()
-        if now - asked >= 0.5 * left or now + RETRY_EMPTY_S >= deadline:
+        if now - asked >= 0.5 * left or now + pause >= deadline:
             return None
-        await asyncio.sleep(RETRY_EMPTY_S)
+        await asyncio.sleep(pause)
+        pause = min(RETRY_EMPTY_S, 2 * pause)
+
+
+async def alive(session: zenoh.Session, key: str, timeout: float) -> list[str]:
+    """The keys of the liveliness tokens under `key` now (one liveliness query).
+
+    Parameters
+    ----------
+    session : zenoh.Session
+        The session to ask on.
+    key : str
+        The key expression of the tokens (wildcards allowed).
+    timeout : float
+        Zenoh's query timeout, s.
+
+    Returns
+    -------
+    list of str
+        Every token's key that answered.
+    """
+    loop = asyncio.get_running_loop()
+    done: asyncio.Future[None] = loop.create_future()
+    got: list[str] = []
+
+    def on_end() -> None:
+        if not done.done():
+            done.set_result(None)
+
+    token_in, end_in = _handing(loop, got.append), _handing(loop, on_end)
+
+    def callback(reply: zenoh.Reply) -> None:  # Zenoh's thread
+        if reply.ok is not None:
+            token_in(str(reply.ok.key_expr))
+
+    try:
+        session.liveliness().get(key, zenoh.handlers.Callback(callback, end_in,
+                                                              indirect=False),
+                                 timeout=timeout)
+    except zenoh.ZError as exc:
+        raise ClientError(f"liveliness query {key} failed: {exc}") from exc
+    with contextlib.suppress(TimeoutError):  # a drop that never comes: what came is it
+        async with asyncio.timeout(timeout + 1.0):
+            await done
+    return got
 
 
 # --------------------------------------------------------------------------- subscriptions
