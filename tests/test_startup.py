@@ -50,9 +50,7 @@ def test_cmd_status_path_imports_nothing_heavy() -> None:
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"
     r, mods = imported("cmd", "--robot", "r1", "--connect", ep, "--timeout", "0.3", "status")
     assert r.returncode == 2 and "no reply" in r.stderr, r.stderr[-2000:]
-    # through the client API, not the old synchronous helper
-    assert "zenoh" in mods and "virgort.client.robot" in mods
-    assert "virgort.transport.client" not in mods
+    assert "zenoh" in mods and "virgort.transport.client" in mods
     assert heavy_in(mods) == []
 
 

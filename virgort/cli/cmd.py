@@ -1,12 +1,12 @@
 """`virgort cmd`: send one remote command to a robot's runtime and print the reply
-(`wait-idle` waits for the mission's end; `call` sends a raw payload). Every verb goes
-through `virgort.client` on the session the flags describe, in one `asyncio.run`: the
-CLI and scripts share one code path."""
+(`call` sends a raw payload). `wait-idle` goes through `virgort.client` and waits for
+the runtime's own events (cli/wait_idle.py); the one-shot verbs and the fleet form use
+the synchronous `virgort.transport.client`, because asyncio alone costs more start-up
+than all of Zenoh (`import asyncio` ≈ 1.5× `import zenoh`: see docs/client.md)."""
 
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
 import math
 import sys
@@ -18,8 +18,8 @@ import zenoh
 from virgort.cli import fleet_cmd
 from virgort.cli.common import EXIT_OK, EXIT_USAGE
 from virgort.cli.remote import remote_from_args
-from virgort.client import NoReply, ProtocolError, Robot, connect
 from virgort.errors import CommandError, UsageError
+from virgort.transport import client
 from virgort.transport.keys import VERB_RE, VERBS
 from virgort.transport.replies import PRIORITY_VERBS
 from virgort.transport.session import add_session_args, open_session
@@ -100,10 +100,10 @@ def _request(verb: str, rest: list[str]) -> tuple[str, Any]:
     return verb, None
 
 
-async def call_retrying(robot: Robot, verb: str, body: Any, raw: bytes | None,
-                        timeout_s: float) -> dict[str, Any]:
-    """One command through `robot` (`Robot.call`); while nobody answers yet (routes
-    still forming just after the session opened), ask again until `timeout_s`.
+def _call_retrying(session: zenoh.Session, rid: str, verb: str, body: Any, raw: bytes | None,
+                   timeout_s: float) -> dict[str, Any]:
+    """One command; while nobody answers yet (routes still forming just after the session
+    opened), ask again until `timeout_s`. An empty answer means it was not delivered.
     `estop` and `stop` are also asked again while the answer is `busy` (an older runtime
     rate-limits them with everything else): a stop must get through."""
     t0 = time.monotonic()
@@ -111,33 +111,21 @@ async def call_retrying(robot: Robot, verb: str, body: Any, raw: bytes | None,
     while True:
         left = deadline - time.monotonic()
         try:
-            reply = await robot.call(verb, body, raw=raw, timeout=max(0.2, left))
-        except NoReply as exc:
+            reply = client.call(session, rid, verb, body, raw=raw, timeout_s=max(0.2, left))
+        except CommandError as exc:
             if time.monotonic() + 0.1 >= deadline:
+                if exc.code != "internal":
+                    raise
                 raise CommandError(
-                    "internal", f"no reply from {robot.robot_id}/cmd/{verb} in "
+                    "internal", f"no reply from {rid}/cmd/{verb} in "
                     f"{time.monotonic() - t0:.1f} s (runtime not running, or access denied)"
                 ) from exc
-            await asyncio.sleep(0.1)
+            time.sleep(0.1)
             continue
-        except ProtocolError as exc:
-            raise CommandError("internal", str(exc)) from exc
         busy = not reply.get("ok") and (reply.get("error") or {}).get("code") == "busy"
         if not (busy and verb in PRIORITY_VERBS) or time.monotonic() + 0.02 >= deadline:
             return reply
-        await asyncio.sleep(0.02)
-
-
-async def _send(session: zenoh.Session, rid: str, verb: str, body: Any, raw: bytes | None,
-                timeout_s: float) -> dict[str, Any]:
-    async with connect(rid, session=session, reply_timeout=timeout_s) as robot:
-        return await call_retrying(robot, verb, body, raw, timeout_s)
-
-
-def _call_retrying(session: zenoh.Session, rid: str, verb: str, body: Any, raw: bytes | None,
-                   timeout_s: float) -> dict[str, Any]:
-    """`call_retrying` on `session` from code with no loop running (one `asyncio.run`)."""
-    return asyncio.run(_send(session, rid, verb, body, raw, timeout_s))
+        time.sleep(0.02)
 
 
 def print_reply(reply: dict[str, Any], as_json: bool) -> None:
@@ -223,8 +211,7 @@ def cmd_cmd(args: argparse.Namespace) -> int:
     timeout_s = remote.reply_timeout_s if args.timeout is None else args.timeout
     if fleet:
         with open_session(zc) as session:
-            return asyncio.run(fleet_cmd.run_fleet(session, chunk, args.verb, timeout_s,
-                                                   args.json))
+            return fleet_cmd.run_fleet(session, chunk, args.verb, timeout_s, args.json)
     try:
         if args.verb == "call":
             call_verb, raw = _call_payload(args)
@@ -233,12 +220,9 @@ def cmd_cmd(args: argparse.Namespace) -> int:
             sys.stdout.write(json.dumps(reply, separators=(",", ":")) + "\n")
             return EXIT_OK if reply.get("ok") else EXIT_USAGE
         if args.verb == "wait-idle":
-            from virgort.cli import wait_idle  # (it imports this module)
-
             with open_session(zc) as session:
-                return wait_idle.wait_idle(session, rid, 60.0 if args.timeout is None
-                                           else args.timeout, remote.reply_timeout_s,
-                                           args.json, args.mission)
+                return _wait_idle(session, rid, 60.0 if args.timeout is None else args.timeout,
+                                  remote.reply_timeout_s, args.json, args.mission)
         verb, body = _request(args.verb, args.args)
         with open_session(zc) as session:
             reply = _call_retrying(session, rid, verb, body, None, timeout_s)
@@ -252,6 +236,6 @@ def cmd_cmd(args: argparse.Namespace) -> int:
 def _wait_idle(session: zenoh.Session, rid: str, timeout: float, reply_timeout: float,
                as_json: bool, mission: int | None = None) -> int:
     """`wait_idle.wait_idle` (kept under the name tests and older scripts use)."""
-    from virgort.cli import wait_idle
+    from virgort.cli import wait_idle  # (it imports this module; and asyncio, see there)
 
     return wait_idle.wait_idle(session, rid, timeout, reply_timeout, as_json, mission)

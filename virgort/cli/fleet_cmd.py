@@ -1,12 +1,10 @@
 """`virgort cmd --robot 'r*' VERB` / `--all`: one query reaches every matching robot's
 runtime; each reply is listed under its robot, and a robot whose runtime is alive but
 did not answer is named (exit 1). `estop` and `stop` are asked again, robot by robot,
-while the answer is `busy`. The queries go through `virgort.client` (its bridge and
-`Robot.call`), on the loop of cmd's one `asyncio.run`."""
+while the answer is `busy`."""
 
 from __future__ import annotations
 
-import asyncio
 import json
 import sys
 import time
@@ -15,17 +13,10 @@ from typing import Any
 import zenoh
 
 from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE
-from virgort.client import ClientError, NoReply, ProtocolError, Robot, bridge
 from virgort.errors import CommandError, UsageError
-from virgort.transport.keys import (
-    ALIVE_RUNTIME,
-    CMD_PREFIX,
-    ROOT,
-    RobotKeys,
-    robot_chunk,
-    robot_of,
-)
-from virgort.transport.replies import PRIORITY_VERBS, parse_reply
+from virgort.transport import client
+from virgort.transport.keys import robot_chunk
+from virgort.transport.replies import PRIORITY_VERBS
 
 FLEET_VERBS = ("stop", "resume", "estop", "reset", "status")
 
@@ -51,46 +42,8 @@ def _busy(reply: dict[str, Any]) -> bool:
     return not reply.get("ok") and (reply.get("error") or {}).get("code") == "busy"
 
 
-async def _live(session: zenoh.Session, chunk: str, timeout_s: float) -> set[str]:
-    """The robots matching `chunk` that have a runtime alive (their liveliness tokens)."""
-    try:
-        keys = await bridge.alive(session, f"{ROOT}/{chunk}/{ALIVE_RUNTIME}/**", timeout_s)
-    except ClientError as exc:
-        raise CommandError("internal", str(exc)) from exc
-    return {rid for k in keys if (rid := robot_of(k))}
-
-
-async def _call_fleet(session: zenoh.Session, chunk: str, verb: str,
-                      timeout_s: float) -> dict[str, dict[str, Any]]:
-    """One query to every robot matching `chunk`: each replying robot's parsed reply,
-    by robot id (each runtime replies on its own key)."""
-    key = f"{ROOT}/{chunk}/{CMD_PREFIX}/{verb}"
-    try:
-        got = await bridge.query(session, key, None, timeout_s, every=True)
-    except ClientError as exc:
-        raise CommandError("internal", str(exc)) from exc
-    out: dict[str, dict[str, Any]] = {}
-    for k, raw in got:
-        rid = robot_of(k)
-        if rid is not None and rid not in out:
-            out[rid] = parse_reply(raw)
-    return out
-
-
-async def _call_one(session: zenoh.Session, rid: str, verb: str,
-                    timeout_s: float) -> dict[str, Any]:
-    try:
-        return await Robot(session, rid, reply_timeout=timeout_s).call(verb)
-    except NoReply as exc:
-        raise CommandError("internal", f"no reply from {RobotKeys(rid).cmd(verb)} after "
-                           f"{exc.timeout:.1f} s (runtime not running, or access "
-                           "denied)") from exc
-    except ProtocolError as exc:
-        raise CommandError("internal", str(exc)) from exc
-
-
-async def ask(session: zenoh.Session, chunk: str, verb: str, timeout_s: float
-              ) -> tuple[dict[str, dict[str, Any]], list[str]]:
+def ask(session: zenoh.Session, chunk: str, verb: str, timeout_s: float
+        ) -> tuple[dict[str, dict[str, Any]], list[str]]:
     """Every matching robot's reply, and the robots alive that gave none. While routes
     form (just after the session opened) nobody may answer: asked again until the
     timeout; stops answered `busy` are asked again per robot."""
@@ -99,19 +52,20 @@ async def ask(session: zenoh.Session, chunk: str, verb: str, timeout_s: float
     alive: set[str] = set()
     while True:
         left = max(0.2, deadline - time.monotonic())
-        alive |= await _live(session, chunk, min(1.0, left))
-        for rid, reply in (await _call_fleet(session, chunk, verb, left)).items():
+        alive |= client.live_runtimes(session, chunk, timeout_s=min(1.0, left))
+        for rid, reply in client.call_fleet(session, chunk, verb, timeout_s=left).items():
             if rid not in replies or _busy(replies[rid]):
                 replies[rid] = reply
         retry = [r for r, rep in replies.items() if verb in PRIORITY_VERBS and _busy(rep)]
         for rid in retry:
-            replies[rid] = await _call_one(session, rid, verb, left)
+            with_retry = client.call(session, rid, verb, timeout_s=left)
+            replies[rid] = with_retry
         # asked again after the replies: a fresh session may learn of a token late
-        alive |= await _live(session, chunk, min(1.0, left))
+        alive |= client.live_runtimes(session, chunk, timeout_s=min(1.0, left))
         missing = sorted(alive - set(replies))
         if (replies and not missing) or time.monotonic() + 0.1 >= deadline:
             return replies, missing
-        await asyncio.sleep(0.1)
+        time.sleep(0.1)
 
 
 def print_fleet(replies: dict[str, dict[str, Any]], missing: list[str],
@@ -133,11 +87,10 @@ def print_fleet(replies: dict[str, dict[str, Any]], missing: list[str],
         sys.stdout.write(f"{rid}: no reply (its runtime is alive but did not answer)\n")
 
 
-async def run_fleet(session: zenoh.Session, chunk: str, verb: str, timeout_s: float,
-                    as_json: bool) -> int:
-    """Ask, print, and the exit status (0: every robot answered ok)."""
+def run_fleet(session: zenoh.Session, chunk: str, verb: str, timeout_s: float,
+              as_json: bool) -> int:
     try:
-        replies, missing = await ask(session, chunk, verb, timeout_s)
+        replies, missing = ask(session, chunk, verb, timeout_s)
     except CommandError as exc:
         sys.stderr.write(f"virgort cmd: error: {exc}\n")
         return EXIT_USAGE

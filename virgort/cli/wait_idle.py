@@ -1,7 +1,9 @@
 """`virgort cmd wait-idle`: until the robot's mission ends, told by the runtime's own
 events and status publications (`virgort.client.Robot.wait`), not by asking for the
-status again and again. One status query first learns which mission is under way, one
-last one gives the pose to print: the rest is listening.
+status again and again. One status query first learns which mission is under way
+(`Robot.wait` asks once more, for a mission that ended before it listened), one last one
+gives the pose to print: the rest is listening. It runs the client on one
+`asyncio.run`, over the session cmd built from its flags.
 """
 
 from __future__ import annotations
@@ -14,13 +16,41 @@ from typing import Any
 
 import zenoh
 
-from virgort.cli.cmd import call_retrying, print_reply
+from virgort.cli.cmd import print_reply
 from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE
-from virgort.client import ClientError, Ending, Robot, WaitTimeout, connect
+from virgort.client import (
+    ClientError,
+    Ending,
+    NoReply,
+    ProtocolError,
+    Robot,
+    WaitTimeout,
+    connect,
+)
 from virgort.errors import CommandError
 from virgort.outcome import MissionOutcome
 
 BUSY_PAUSE_S = 0.2  # a status refused as `busy` (rate limit) is asked again after this
+
+
+async def _ask_status(robot: Robot, timeout_s: float) -> dict[str, Any]:
+    """One status query through `robot` (`Robot.call`); while nobody answers yet (routes
+    still forming just after the session opened), asked again until `timeout_s`."""
+    t0 = time.monotonic()
+    deadline = t0 + timeout_s
+    while True:
+        left = deadline - time.monotonic()
+        try:
+            return await robot.call("status", timeout=max(0.2, left))
+        except NoReply as exc:
+            if time.monotonic() + 0.1 >= deadline:
+                raise CommandError(
+                    "internal", f"no reply from {robot.robot_id}/cmd/status in "
+                    f"{time.monotonic() - t0:.1f} s (runtime not running, or access denied)"
+                ) from exc
+            await asyncio.sleep(0.1)
+        except ProtocolError as exc:
+            raise CommandError("internal", str(exc)) from exc
 
 
 class _Refused(Exception):
@@ -36,7 +66,7 @@ async def _status(robot: Robot, timeout: float, deadline: float) -> dict[str, An
     until `deadline` (then None). CommandError if nobody answers, `_Refused` for another
     error."""
     while True:
-        reply = await call_retrying(robot, "status", None, None, timeout)
+        reply = await _ask_status(robot, timeout)
         err = reply.get("error") or {}
         if reply.get("ok"):
             return dict(reply.get("data") or {})

@@ -207,49 +207,6 @@ async def ask(session: zenoh.Session, key: str, payload: bytes | None,
         pause = min(RETRY_EMPTY_S, 2 * pause)
 
 
-async def alive(session: zenoh.Session, key: str, timeout: float) -> list[str]:
-    """The keys of the liveliness tokens under `key` now (one liveliness query).
-
-    Parameters
-    ----------
-    session : zenoh.Session
-        The session to ask on.
-    key : str
-        The key expression of the tokens (wildcards allowed).
-    timeout : float
-        Zenoh's query timeout, s.
-
-    Returns
-    -------
-    list of str
-        Every token's key that answered.
-    """
-    loop = asyncio.get_running_loop()
-    done: asyncio.Future[None] = loop.create_future()
-    got: list[str] = []
-
-    def on_end() -> None:
-        if not done.done():
-            done.set_result(None)
-
-    token_in, end_in = _handing(loop, got.append), _handing(loop, on_end)
-
-    def callback(reply: zenoh.Reply) -> None:  # Zenoh's thread
-        if reply.ok is not None:
-            token_in(str(reply.ok.key_expr))
-
-    try:
-        session.liveliness().get(key, zenoh.handlers.Callback(callback, end_in,
-                                                              indirect=False),
-                                 timeout=timeout)
-    except zenoh.ZError as exc:
-        raise ClientError(f"liveliness query {key} failed: {exc}") from exc
-    with contextlib.suppress(TimeoutError):  # a drop that never comes: what came is it
-        async with asyncio.timeout(timeout + 1.0):
-            await done
-    return got
-
-
 # --------------------------------------------------------------------------- subscriptions
 
 
