@@ -7,11 +7,13 @@ and `virgort run` processes on loopback."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import time
 
 import pytest
 
-from tests.helpers import Procs, wait
+from tests.helpers import ROOT, Procs, wait
 from virgort.transport import client, codec
 from virgort.transport.keys import RobotKeys
 
@@ -19,6 +21,15 @@ pytestmark = [pytest.mark.zenoh]
 
 BURST = 8  # commands the runtime answers in a burst; one more per 20 s after that
 LIMIT = ["--set", f"commands.burst={BURST}", "--set", "commands.rate_limit_hz=0.05"]
+# Not loaded by wait-idle either (the client's typed records do bring the runtime's
+# record modules — virgort.runtime.journal, .status — and virgort.control's types).
+HEAVY = ("numpy", "matplotlib", "pydantic", "virgort.config", "virgort.sim",
+         "virgort.magnetics", "virgort.harness", "virgort.detector", "virgort.record")
+
+
+def _imported(stderr: str) -> set[str]:
+    return {line.rsplit("|", 1)[1].strip() for line in stderr.splitlines()
+            if line.startswith("import time:") and line.count("|") == 2}
 
 
 def test_wait_idle_returns_on_the_reached_event_without_polling() -> None:
@@ -42,10 +53,17 @@ def test_wait_idle_returns_on_the_reached_event_without_polling() -> None:
             go = p.cmd("goto", "0.1", "0.0")  # a few seconds of driving
             assert go.returncode == 0, go.stdout + go.stderr
             mission = json.loads(go.stdout)["mission"]
-            idle = p.cmd("wait-idle", "--mission", str(mission), "--timeout", "40",
-                         timeout=60)
+            idle = subprocess.run(
+                [sys.executable, "-X", "importtime", "-m", "virgort", "cmd", "--robot",
+                 p.robot, "wait-idle", "--mission", str(mission), "--timeout", "40",
+                 "--connect", f"tcp/127.0.0.1:{p.port}"],  # (a --set would load the config)
+                cwd=ROOT, capture_output=True, text=True, timeout=60)
             exited = time.monotonic()
-            assert idle.returncode == 0, idle.stdout + idle.stderr
+            assert idle.returncode == 0, idle.stdout + idle.stderr[-3000:]
+            mods = _imported(idle.stderr)
+            assert "virgort.client.missions" in mods  # Robot.wait's bookkeeping
+            assert not [m for m in mods if any(m == h or m.startswith(h + ".")
+                                               for h in HEAVY)], sorted(mods)
             out = json.loads(idle.stdout)
             assert out["state"] == "reached" and out["mission"] == mission, out
             assert out["pose"] is not None, out
