@@ -1,8 +1,8 @@
 """`virgort cmd`: send one remote command to a robot's runtime and print the reply
 (`call` sends a raw payload). `wait-idle` goes through `virgort.client` and waits for
 the runtime's own events (cli/wait_idle.py); the one-shot verbs and the fleet form use
-the synchronous `virgort.transport.client`, because asyncio alone costs more start-up
-than all of Zenoh (`import asyncio` ≈ 1.5× `import zenoh`: see docs/client.md)."""
+the synchronous `virgort.transport.client`: importing asyncio alone adds about as much
+start-up as the whole of `python -c "import zenoh"` (docs/client.md has the figures)."""
 
 from __future__ import annotations
 

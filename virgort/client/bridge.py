@@ -24,8 +24,10 @@ import zenoh
 from virgort.client.errors import ClientClosed, ClientError
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"  # virgort's default discovery endpoint
-RETRY_EMPTY_S = 0.05  # an empty answer that came back at once is asked again after this,
-RETRY_FIRST_S = 0.002  # the first time after only this (doubled each time)
+# An empty answer that came back at once is asked again after RETRY_FIRST_S, then after
+# twice as long each time up to RETRY_EMPTY_S.
+RETRY_FIRST_S = 0.002
+RETRY_EMPTY_S = 0.05
 
 OnRaw = Callable[[str, bytes], None]
 
