@@ -1,5 +1,8 @@
 """`virgort cmd`: send one remote command to a robot's runtime and print the reply
-(`wait-idle` polls its status until the mission ends; `call` sends a raw payload)."""
+(`call` sends a raw payload). `wait-idle` goes through `virgort.client` and waits for
+the runtime's own events (cli/wait_idle.py); the one-shot verbs and the fleet form use
+the synchronous `virgort.transport.client`: importing asyncio alone adds about as much
+start-up as the whole of `python -c "import zenoh"` (docs/client.md has the figures)."""
 
 from __future__ import annotations
 
@@ -13,10 +16,9 @@ from typing import Any
 import zenoh
 
 from virgort.cli import fleet_cmd
-from virgort.cli.common import EXIT_FAIL, EXIT_OK, EXIT_USAGE
+from virgort.cli.common import EXIT_OK, EXIT_USAGE
 from virgort.cli.remote import remote_from_args
 from virgort.errors import CommandError, UsageError
-from virgort.outcome import MissionOutcome
 from virgort.transport import client
 from virgort.transport.keys import VERB_RE, VERBS
 from virgort.transport.replies import PRIORITY_VERBS
@@ -126,7 +128,7 @@ def _call_retrying(session: zenoh.Session, rid: str, verb: str, body: Any, raw: 
         time.sleep(0.02)
 
 
-def _print_reply(reply: dict[str, Any], as_json: bool) -> None:
+def print_reply(reply: dict[str, Any], as_json: bool) -> None:
     if as_json:
         json.dump(reply, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -227,49 +229,13 @@ def cmd_cmd(args: argparse.Namespace) -> int:
     except (UsageError, CommandError) as exc:
         sys.stderr.write(f"virgort cmd: error: {exc}\n")
         return EXIT_USAGE
-    _print_reply(reply, args.json)
+    print_reply(reply, args.json)
     return EXIT_OK if reply.get("ok") else EXIT_USAGE
 
 
 def _wait_idle(session: zenoh.Session, rid: str, timeout: float, reply_timeout: float,
                as_json: bool, mission: int | None = None) -> int:
-    """Poll status until the mission is no longer active: 0 reached, 1 not, 2 timeout.
-    With `mission`, wait for that one: an older one still shown is waited past, a newer
-    one means it was superseded (1). Timeout 0: one status check."""
-    deadline = time.monotonic() + timeout
-    status: dict[str, Any] = {}
-    first = True
-    while True:
-        # The first check may take the whole reply timeout (routes still forming).
-        wait = reply_timeout if first else min(reply_timeout,
-                                               max(0.2, deadline - time.monotonic()))
-        first = False
-        try:
-            reply = _call_retrying(session, rid, "status", None, None, wait)
-        except CommandError as exc:
-            sys.stderr.write(f"virgort cmd: error: {exc}\n")
-            return EXIT_USAGE
-        busy = not reply.get("ok") and (reply.get("error") or {}).get("code") == "busy"
-        if not reply.get("ok") and not busy:
-            _print_reply(reply, as_json)
-            return EXIT_USAGE
-        if not busy:
-            status = reply.get("data") or {}
-            m = status.get("mission") or {}
-            state, mid = m.get("state"), m.get("id")
-            if mission is not None and isinstance(mid, int) and mid > mission:
-                state = "superseded"
-            waiting = state == MissionOutcome.ACTIVE or (
-                mission is not None and isinstance(mid, int) and mid < mission)
-            if not waiting:
-                out = {"state": state, "mission": mid, "pose": status.get("pose"),
-                       "safe_stop": status.get("safe_stop"), "estop": status.get("estop")}
-                sys.stdout.write(json.dumps(out, indent=2 if as_json else None) + "\n")
-                return EXIT_OK if state == MissionOutcome.REACHED else EXIT_FAIL
-        if time.monotonic() + 0.2 >= deadline:
-            break
-        time.sleep(0.2)
-    what = "mission" if mission is None else f"mission {mission}"
-    sys.stderr.write(f"virgort cmd: error: wait-idle: {what} still active after "
-                     f"{timeout:g} s\n")
-    return EXIT_USAGE
+    """`wait_idle.wait_idle` (kept under the name tests and older scripts use)."""
+    from virgort.cli import wait_idle  # (it imports this module; and asyncio, see there)
+
+    return wait_idle.wait_idle(session, rid, timeout, reply_timeout, as_json, mission)

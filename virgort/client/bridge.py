@@ -24,7 +24,10 @@ import zenoh
 from virgort.client.errors import ClientClosed, ClientError
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"  # virgort's default discovery endpoint
-RETRY_EMPTY_S = 0.05  # an empty answer that came back at once is asked again after this
+# An empty answer that came back at once is asked again after RETRY_FIRST_S, then after
+# twice as long each time up to RETRY_EMPTY_S.
+RETRY_FIRST_S = 0.002
+RETRY_EMPTY_S = 0.05
 
 OnRaw = Callable[[str, bytes], None]
 
@@ -186,10 +189,13 @@ async def ask(session: zenoh.Session, key: str, payload: bytes | None,
 
     An empty answer that comes back at once means the query reached no one: on a
     session opened moments ago the routes are still forming, so it is asked again
-    (every 50 ms) until `timeout`. An empty answer after a full wait is not asked again
-    (the query may have been delivered).
+    (after 2 ms, then twice as long each time up to 50 ms: routes usually form within a
+    few ms, and `virgort cmd`, which opens its session just before, should not wait
+    longer) until `timeout`. An empty answer after a full wait is not asked again (the
+    query may have been delivered).
     """
     deadline = time.monotonic() + timeout
+    pause = RETRY_FIRST_S
     while True:
         asked = time.monotonic()
         left = deadline - asked
@@ -197,9 +203,10 @@ async def ask(session: zenoh.Session, key: str, payload: bytes | None,
         if got:
             return got[0][1]
         now = time.monotonic()
-        if now - asked >= 0.5 * left or now + RETRY_EMPTY_S >= deadline:
+        if now - asked >= 0.5 * left or now + pause >= deadline:
             return None
-        await asyncio.sleep(RETRY_EMPTY_S)
+        await asyncio.sleep(pause)
+        pause = min(RETRY_EMPTY_S, 2 * pause)
 
 
 # --------------------------------------------------------------------------- subscriptions
