@@ -247,10 +247,13 @@ def test_no_runtime_is_a_no_reply_timeout(robot_procs: Procs) -> None:
 # --------------------------------------------------------------------------- streams
 
 
-def test_pose_stream_undeclares_its_subscriber_on_break(robot_procs: Procs) -> None:
+def test_pose_stream_undeclares_its_subscriber_on_break() -> None:
     """A publisher on the poses key sees a subscriber while the stream is open and none
-    after `break` (Zenoh's own matching status, not the client's word)."""
+    after `break` (Zenoh's own matching status, not the client's word). Only a sim runs
+    here: a runtime follows every robot's pose key (right of way), so it would match the
+    publisher too."""
     key = RobotKeys("ghost").pose
+    robot_procs = Procs("r9", run=False)  # (a sim of another robot: the hub)
 
     async def body(r: vc.Robot) -> None:
         with robot_procs.session() as other:
@@ -288,7 +291,10 @@ def test_pose_stream_undeclares_its_subscriber_on_break(robot_procs: Procs) -> N
                 stop.set()
                 await task
                 pub.undeclare()
-    run(robot_procs, body, robot="ghost")
+    try:
+        run(robot_procs, body, robot="ghost")
+    finally:
+        robot_procs.close()
 
 
 def test_streams_give_the_runtime_types(robot_procs: Procs) -> None:
