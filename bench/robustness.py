@@ -239,6 +239,35 @@ def specs(families: list[str], runs: int, start: int = 0) -> list[tuple[str, flo
             for n in NOISES_UT for v in SPEEDS_MPS]
 
 
+def run_pool(run: Callable[[Any], dict[str, Any]], todo: list[Any], workers: int,
+             json_path: str | None, summary: Callable[[list[dict[str, Any]]], Any],
+             budget_s: float | None = None, every: int = 20) -> list[dict[str, Any]]:
+    """`run` over `todo` in a pool of `workers` processes (forked after the caller has
+    imported the runtime); rows and `summary(rows)` rewritten to `json_path` every
+    `every` rows and at the end, progress on stderr; no new runs after `budget_s`."""
+    rows: list[dict[str, Any]] = []
+    t0 = time.perf_counter()
+
+    def save() -> None:
+        if json_path:
+            with open(json_path, "w") as fh:
+                json.dump({"rows": rows, "summary": summary(rows)}, fh, indent=1)
+
+    ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
+    with ctx.Pool(workers, maxtasksperchild=50) as pool:
+        for row in pool.imap_unordered(run, todo):
+            rows.append(row)
+            if len(rows) % every == 0:
+                save()
+                print(f"{len(rows)}/{len(todo)} runs, {time.perf_counter() - t0:.0f} s",
+                      file=sys.stderr, flush=True)
+            if budget_s is not None and time.perf_counter() - t0 > budget_s:
+                pool.terminate()
+                break
+    save()
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.robustness", description=__doc__)
     ap.add_argument("--runs", type=int, default=200, help="runs per (family, noise, speed)")
@@ -258,26 +287,7 @@ def main(argv: list[str] | None = None) -> int:
 
     fams = args.family or list(FAMILIES)
     todo = specs(fams, args.runs, args.start)
-    rows: list[dict[str, Any]] = []
-    t0 = time.perf_counter()
-
-    def save() -> None:
-        if args.json:
-            with open(args.json, "w") as fh:
-                json.dump({"rows": rows, "summary": summarise(rows)}, fh, indent=1)
-
-    ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
-    with ctx.Pool(args.workers, maxtasksperchild=50) as pool:
-        for row in pool.imap_unordered(run_case, todo):
-            rows.append(row)
-            if len(rows) % 20 == 0:
-                save()
-                print(f"{len(rows)}/{len(todo)} runs, {time.perf_counter() - t0:.0f} s",
-                      file=sys.stderr, flush=True)
-            if args.budget_s is not None and time.perf_counter() - t0 > args.budget_s:
-                pool.terminate()
-                break
-    save()
+    rows = run_pool(run_case, todo, args.workers, args.json, summarise, args.budget_s)
     print(table(summarise(rows)))
     return 0
 

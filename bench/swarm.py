@@ -21,17 +21,14 @@ a contact, tumbles, and the minimum clearance. Figures: docs/performance.md.
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import multiprocessing
 import os
-import sys
-import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from bench.robustness import run_pool
 from virgort.sim.scenario import Scenario
 
 MODES = ("cooperative", "magnetic")
@@ -187,23 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     todo = [(f, n, i, m, overrides) for i in range(args.index, args.index + args.runs)
             for f in (args.family or list(FAMILIES))
             for n in (args.robots if f == "circle" else [2]) for m in (args.mode or MODES)]
-    rows: list[dict[str, Any]] = []
-    t0 = time.perf_counter()
-
-    def save() -> None:
-        if args.json:
-            with open(args.json, "w") as fh:
-                json.dump({"rows": rows, "summary": summarise(rows)}, fh, indent=1)
-
-    ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
-    with ctx.Pool(args.workers, maxtasksperchild=50) as pool:
-        for row in pool.imap_unordered(run_case, todo):
-            rows.append(row)
-            if len(rows) % 10 == 0:
-                save()
-                print(f"{len(rows)}/{len(todo)} runs, {time.perf_counter() - t0:.0f} s",
-                      file=sys.stderr, flush=True)
-    save()
+    rows = run_pool(run_case, todo, args.workers, args.json, summarise, every=10)
     print(table(summarise(rows)))
     return 0
 
